@@ -1,0 +1,221 @@
+//! The standard ROS 2 message types the nodes use, with their definitions (as in ROS 2 Jazzy,
+//! comments dropped, nested types fully qualified).
+
+use serde::{Deserialize, Serialize};
+
+use crate::{MsgDef, RosMessage};
+
+/// `builtin_interfaces/msg/Time`.
+pub static TIME_DEF: MsgDef = MsgDef {
+    package: "builtin_interfaces",
+    name: "Time",
+    text: "int32 sec\nuint32 nanosec\n",
+    deps: &[],
+};
+
+/// `std_msgs/msg/Header`.
+pub static HEADER_DEF: MsgDef = MsgDef {
+    package: "std_msgs",
+    name: "Header",
+    text: "builtin_interfaces/Time stamp\nstring frame_id\n",
+    deps: &[&TIME_DEF],
+};
+
+/// `sensor_msgs/msg/JointState`.
+pub static JOINT_STATE_DEF: MsgDef = MsgDef {
+    package: "sensor_msgs",
+    name: "JointState",
+    text: "std_msgs/Header header\n\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
+    deps: &[&HEADER_DEF],
+};
+
+/// `rosgraph_msgs/msg/Clock`.
+pub static CLOCK_DEF: MsgDef = MsgDef {
+    package: "rosgraph_msgs",
+    name: "Clock",
+    text: "builtin_interfaces/Time clock\n",
+    deps: &[&TIME_DEF],
+};
+
+/// `diagnostic_msgs/msg/KeyValue`.
+pub static KEY_VALUE_DEF: MsgDef = MsgDef {
+    package: "diagnostic_msgs",
+    name: "KeyValue",
+    text: "string key\nstring value\n",
+    deps: &[],
+};
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+pub static DIAGNOSTIC_STATUS_DEF: MsgDef = MsgDef {
+    package: "diagnostic_msgs",
+    name: "DiagnosticStatus",
+    text: "byte OK=0\nbyte WARN=1\nbyte ERROR=2\nbyte STALE=3\n\nbyte level\nstring name\nstring message\nstring hardware_id\ndiagnostic_msgs/KeyValue[] values\n",
+    deps: &[&KEY_VALUE_DEF],
+};
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+pub static DIAGNOSTIC_ARRAY_DEF: MsgDef = MsgDef {
+    package: "diagnostic_msgs",
+    name: "DiagnosticArray",
+    text: "std_msgs/Header header\ndiagnostic_msgs/DiagnosticStatus[] status\n",
+    deps: &[&HEADER_DEF, &DIAGNOSTIC_STATUS_DEF],
+};
+
+/// `builtin_interfaces/msg/Time`: seconds and nanoseconds since an epoch (ROS time or sim time).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Time {
+    /// Whole seconds.
+    pub sec: i32,
+    /// Nanoseconds, 0..1e9.
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// From nanoseconds since the epoch (saturating at the `i32` seconds range).
+    pub fn from_nanos(ns: i64) -> Self {
+        let sec = ns.div_euclid(1_000_000_000);
+        let nanosec = ns.rem_euclid(1_000_000_000) as u32;
+        Time {
+            sec: sec.clamp(i32::MIN as i64, i32::MAX as i64) as i32,
+            nanosec,
+        }
+    }
+
+    /// Nanoseconds since the epoch.
+    pub fn as_nanos(&self) -> i64 {
+        self.sec as i64 * 1_000_000_000 + self.nanosec as i64
+    }
+
+    /// From seconds since the epoch (rounded to the nanosecond).
+    pub fn from_secs_f64(s: f64) -> Self {
+        Self::from_nanos((s * 1e9).round() as i64)
+    }
+
+    /// Seconds since the epoch.
+    pub fn as_secs_f64(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+
+    /// Wall-clock time now (`std::time::SystemTime`), for binaries; libraries take time as an
+    /// argument.
+    pub fn now_wall() -> Self {
+        let d = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default();
+        Self::from_nanos(d.as_nanos() as i64)
+    }
+}
+
+impl RosMessage for Time {
+    const DEF: &'static MsgDef = &TIME_DEF;
+}
+
+/// `std_msgs/msg/Header`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Time stamp.
+    pub stamp: Time,
+    /// Frame (here: the rig name).
+    pub frame_id: String,
+}
+
+impl RosMessage for Header {
+    const DEF: &'static MsgDef = &HEADER_DEF;
+}
+
+/// `sensor_msgs/msg/JointState`: names, positions [m or rad], velocities [m/s or rad/s],
+/// efforts (empty here).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointState {
+    /// Stamp: the sampling instant the state belongs to.
+    pub header: Header,
+    /// Joint names (`cart`, `theta1`, …).
+    pub name: Vec<String>,
+    /// Positions [m] for prismatic joints, [rad] for revolute ones.
+    pub position: Vec<f64>,
+    /// Velocities [m/s], [rad/s].
+    pub velocity: Vec<f64>,
+    /// Efforts [N], [N m] (empty when not measured).
+    pub effort: Vec<f64>,
+}
+
+impl RosMessage for JointState {
+    const DEF: &'static MsgDef = &JOINT_STATE_DEF;
+}
+
+/// `rosgraph_msgs/msg/Clock`: the simulation time, published on `/clock`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Clock {
+    /// Current simulation time.
+    pub clock: Time,
+}
+
+impl RosMessage for Clock {
+    const DEF: &'static MsgDef = &CLOCK_DEF;
+}
+
+/// `diagnostic_msgs/msg/KeyValue`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// Key.
+    pub key: String,
+    /// Value, as text.
+    pub value: String,
+}
+
+impl KeyValue {
+    /// A key and any displayable value.
+    pub fn new(key: &str, value: impl std::fmt::Display) -> Self {
+        KeyValue {
+            key: key.to_string(),
+            value: value.to_string(),
+        }
+    }
+}
+
+impl RosMessage for KeyValue {
+    const DEF: &'static MsgDef = &KEY_VALUE_DEF;
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// `OK`, `WARN`, `ERROR` or `STALE`.
+    pub level: u8,
+    /// Component name, e.g. `pendulum_sim: rcp`.
+    pub name: String,
+    /// Human-readable summary.
+    pub message: String,
+    /// Hardware identifier (rig name, device path).
+    pub hardware_id: String,
+    /// Counters and values.
+    pub values: Vec<KeyValue>,
+}
+
+impl DiagnosticStatus {
+    /// Level: all good.
+    pub const OK: u8 = 0;
+    /// Level: warning.
+    pub const WARN: u8 = 1;
+    /// Level: error.
+    pub const ERROR: u8 = 2;
+    /// Level: stale.
+    pub const STALE: u8 = 3;
+}
+
+impl RosMessage for DiagnosticStatus {
+    const DEF: &'static MsgDef = &DIAGNOSTIC_STATUS_DEF;
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`, published on `/diagnostics`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// Stamp of the report.
+    pub header: Header,
+    /// One status per component.
+    pub status: Vec<DiagnosticStatus>,
+}
+
+impl RosMessage for DiagnosticArray {
+    const DEF: &'static MsgDef = &DIAGNOSTIC_ARRAY_DEF;
+}
