@@ -1,0 +1,65 @@
+//! Topic names. Every rig lives in a namespace (default `/cart_pendulum`); `/clock` and
+//! `/diagnostics` are global, as ROS tools expect.
+
+/// Default namespace of the triple pendulum on a cart.
+pub const CART_PENDULUM: &str = "cart_pendulum";
+/// Simulation time (`rosgraph_msgs/msg/Clock`), published by the simulator in lockstep.
+pub const CLOCK: &str = "/clock";
+/// Diagnostics (`diagnostic_msgs/msg/DiagnosticArray`), 1 Hz from every node.
+pub const DIAGNOSTICS: &str = "/diagnostics";
+
+/// The topics of one rig.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RigTopics {
+    ns: String,
+}
+
+impl RigTopics {
+    /// Topics under `/<ns>/` (a leading or trailing `/` is ignored).
+    pub fn new(ns: &str) -> Self {
+        RigTopics {
+            ns: ns.trim_matches('/').to_string(),
+        }
+    }
+
+    /// The namespace, without slashes.
+    pub fn namespace(&self) -> &str {
+        &self.ns
+    }
+
+    fn t(&self, leaf: &str) -> String {
+        format!("/{}/{leaf}", self.ns)
+    }
+
+    /// `pendulum_msgs/msg/RcpSample` from the unit or simulator, 1–2 kHz.
+    pub fn sample(&self) -> String {
+        self.t("rcp/sample")
+    }
+
+    /// `pendulum_msgs/msg/RcpCommand` to the unit or simulator, one per sample.
+    pub fn command(&self) -> String {
+        self.t("rcp/command")
+    }
+
+    /// `sensor_msgs/msg/JointState` from the estimator, one per sample.
+    pub fn joint_states(&self) -> String {
+        self.t("joint_states")
+    }
+
+    /// `sensor_msgs/msg/JointState` of the true plant state, from the simulator only (for
+    /// checking the estimator; absent on hardware).
+    pub fn true_state(&self) -> String {
+        self.t("sim/true_state")
+    }
+
+    /// A node name in the rig's namespace.
+    pub fn node(&self, base: &str) -> String {
+        self.t(base)
+    }
+}
+
+impl Default for RigTopics {
+    fn default() -> Self {
+        Self::new(CART_PENDULUM)
+    }
+}

@@ -1,0 +1,309 @@
+//! `pendulum-sim`: the plant simulator as a ROS 2 node (see the crate doc for topics and
+//! semantics).
+
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context as _};
+use pendulum_model::{CartPendulum, Rig};
+use pendulum_msgs::io::ChannelMap;
+use pendulum_msgs::{Clock, KeyValue, RcpCommand, Time};
+use pendulum_ros::args::Args;
+use pendulum_ros::mio1::{Events, Interest, Poll, Token};
+use pendulum_ros::shutdown::Shutdown;
+use pendulum_ros::topics::{self, RigTopics};
+use pendulum_ros::{qos, RosEnv, RosNode};
+use pendulum_sim::{initial_state, LatencyStats, SimConfig, Simulator};
+
+const USAGE: &str = "\
+usage: pendulum-sim --rig FILE [options]
+  --rig FILE              rig file (YAML), e.g. nodes/model/rigs/triple-table2.yaml
+  --channels FILE         channel map (YAML); default: cart on encoder 0, links on 1.., accel on DAC 0
+  --ns NAME               topic namespace (default cart_pendulum)
+  --rate HZ               sample rate, 1..2000 (default 1000)
+  --lockstep              advance one sample per command and publish /clock (default: real time)
+  --duration S            stop after S seconds of sim time (default 0: until SIGINT/SIGTERM)
+  --theta DEG,DEG,..      initial joint angles [deg] (paper coordinates; default 0,..: upright)
+  --cart M                initial cart position [m] (default 0)
+  --noise COUNTS          std of additive encoder noise [counts] (default 0)
+  --seed N                noise seed (default 1)
+  --substeps N            RK4 steps per sample (default 2)
+  --wait-subscribers N    wait for N subscribers of rcp/sample and a command publisher before
+                          the first tick (default 2: estimator and recorder)
+  --wait-timeout S        give up waiting after S seconds and start anyway (default 20)
+  --step-timeout S        lockstep: wait at most S seconds for a command (default 2)
+  --latency-out FILE      write every measured loop latency [us], one per line, at exit";
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pendulum-sim: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn parse_angles(s: &str) -> anyhow::Result<Vec<f64>> {
+    s.split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map(f64::to_radians)
+                .with_context(|| format!("--theta: {p:?} is not a number of degrees"))
+        })
+        .collect()
+}
+
+/// A command and when it arrived.
+struct Arrival {
+    cmd: RcpCommand,
+    at: Instant,
+}
+
+/// Commands received since the last tick, and the loop latency of those that answer the last
+/// published sample.
+#[derive(Default)]
+struct Inbox {
+    pending: Vec<RcpCommand>,
+    latency: LatencyStats,
+    published_at: Option<(u32, Instant)>,
+}
+
+impl Inbox {
+    fn take(&mut self, a: Arrival) {
+        if let Some((seq, t)) = self.published_at {
+            if a.cmd.answers_sample == seq {
+                self.latency
+                    .record(a.at.saturating_duration_since(t).as_micros() as u32);
+            }
+        }
+        self.pending.push(a.cmd);
+    }
+}
+
+fn run() -> anyhow::Result<()> {
+    let mut args = Args::from_env(&["lockstep"], USAGE)?;
+    let rig_path: String = args.required("rig")?;
+    let channels_path = args.opt("channels");
+    let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let rate: f64 = args.get("rate", 1000.0)?;
+    let lockstep = args.flag("lockstep");
+    let duration: f64 = args.get("duration", 0.0)?;
+    let theta = args.opt("theta");
+    let cart: f64 = args.get("cart", 0.0)?;
+    let noise: f64 = args.get("noise", 0.0)?;
+    let seed: u64 = args.get("seed", 1)?;
+    let substeps: u32 = args.get("substeps", 2)?;
+    let wait_subscribers: usize = args.get("wait-subscribers", 2)?;
+    let wait_timeout: f64 = args.get("wait-timeout", 20.0)?;
+    let step_timeout: f64 = args.get("step-timeout", 2.0)?;
+    let latency_out = args.opt("latency-out");
+    args.finish()?;
+
+    let rig = Rig::load(&rig_path)?;
+    let n = rig.links.len();
+    let channels = match &channels_path {
+        None => ChannelMap::for_links(n),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
+            ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
+        }
+    };
+    let angles = match theta {
+        None => vec![0.0; n],
+        Some(s) => parse_angles(&s)?,
+    };
+    let model = CartPendulum::new(&rig)?;
+    let x0 = initial_state(&model, &angles, cart)?;
+    let topics = RigTopics::new(&ns);
+    let cfg = SimConfig {
+        rate_hz: rate,
+        substeps,
+        encoder_noise_counts: noise,
+        seed,
+        channels,
+        frame_id: topics.namespace().to_string(),
+    };
+    let mut sim = Simulator::new(&rig, cfg, &x0)?;
+    let period = Duration::from_secs_f64(sim.period());
+
+    let shutdown = Shutdown::install()?;
+    let env = RosEnv::from_env()?;
+    let mut node = RosNode::new(&topics.node("sim"), &env)?;
+    let stream = qos::stream();
+    let sample_pub = node.publisher(&topics.sample(), &stream)?;
+    let truth_pub = node.publisher(&topics.true_state(), &stream)?;
+    let clock_pub = node.publisher::<Clock>(topics::CLOCK, &qos::default_profile())?;
+    let diag_pub = node.publisher(topics::DIAGNOSTICS, &qos::default_profile())?;
+    let mut command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
+
+    eprintln!(
+        "pendulum-sim: {} ({} links) at {rate} Hz, {}, domain {}{}",
+        rig.name,
+        n,
+        if lockstep { "lockstep" } else { "real time" },
+        env.domain_id,
+        if env.localhost_only {
+            ", localhost only"
+        } else {
+            ""
+        }
+    );
+    let stop = || shutdown.requested();
+    let wait = Duration::from_secs_f64(wait_timeout);
+    let got = node.wait_for_subscribers(&sample_pub, wait_subscribers, wait, stop);
+    let cmd_pubs = node.wait_for_publishers(&command_sub, 1, wait, stop);
+    eprintln!("pendulum-sim: {got} sample subscriber(s), {cmd_pubs} command publisher(s); starting");
+
+    // Commands are received on their own thread so that their arrival time is exact while the
+    // main thread sleeps until the next tick.
+    let (tx, rx) = mpsc::channel::<Arrival>();
+    let rx_shutdown = shutdown.clone();
+    std::thread::Builder::new()
+        .name("commands".into())
+        .spawn(move || -> anyhow::Result<()> {
+            let mut poll = Poll::new()?;
+            poll.registry()
+                .register(&mut command_sub, Token(0), Interest::READABLE)?;
+            let mut events = Events::with_capacity(8);
+            while !rx_shutdown.requested() {
+                poll.poll(&mut events, Some(Duration::from_millis(100)))?;
+                loop {
+                    match command_sub.take() {
+                        Ok(Some((cmd, _info))) => {
+                            if tx
+                                .send(Arrival {
+                                    cmd,
+                                    at: Instant::now(),
+                                })
+                                .is_err()
+                            {
+                                return Ok(());
+                            }
+                        }
+                        Ok(None) => break,
+                        Err(e) => {
+                            eprintln!("pendulum-sim: undecodable command: {e}");
+                            break;
+                        }
+                    }
+                }
+            }
+            Ok(())
+        })?;
+
+    let mut inbox = Inbox::default();
+    let mut overruns = 0u64;
+    let start = Instant::now();
+    let mut next_tick = start;
+    let step_timeout = Duration::from_secs_f64(step_timeout);
+    let diag_every = (rate.round() as u64).max(1);
+
+    while !shutdown.requested() && (duration <= 0.0 || sim.time() < duration - 1e-9) {
+        if lockstep {
+            // Wait for the answer to the last sample (none is owed before the first).
+            if sim.last_sequence() > 0 {
+                let deadline = Instant::now() + step_timeout;
+                let want = sim.last_sequence();
+                while !inbox.pending.iter().any(|c| c.answers_sample == want) {
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    if left.is_zero() || shutdown.requested() {
+                        break;
+                    }
+                    match rx.recv_timeout(left.min(Duration::from_millis(100))) {
+                        Ok(a) => inbox.take(a),
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(mpsc::RecvTimeoutError::Disconnected) => bail!("command thread ended"),
+                    }
+                }
+            }
+        } else {
+            let now = Instant::now();
+            if next_tick > now {
+                std::thread::sleep(next_tick - now);
+            } else if now - next_tick > period {
+                overruns += 1;
+            }
+            next_tick += period;
+            if Instant::now() > next_tick + 10 * period {
+                // Far behind (suspended?): re-anchor instead of bursting.
+                next_tick = Instant::now() + period;
+            }
+        }
+        while let Ok(a) = rx.try_recv() {
+            inbox.take(a);
+        }
+        let stamp = if lockstep {
+            Time::from_secs_f64(sim.time())
+        } else {
+            Time::now_wall()
+        };
+        let out = sim.tick(&inbox.pending, stamp);
+        inbox.pending.clear();
+        if lockstep {
+            clock_pub
+                .publish(Clock { clock: stamp })
+                .map_err(|e| anyhow::anyhow!("publish /clock: {e}"))?;
+        }
+        let seq = out.sample.sequence;
+        sample_pub
+            .publish(out.sample)
+            .map_err(|e| anyhow::anyhow!("publish sample {seq}: {e}"))?;
+        inbox.published_at = Some((seq, Instant::now()));
+        truth_pub
+            .publish(out.true_state)
+            .map_err(|e| anyhow::anyhow!("publish true state: {e}"))?;
+        if sim.stats().ticks % diag_every == 0 {
+            let d = sim.diagnostics(stamp, latency_values(&inbox.latency, overruns));
+            let _ = diag_pub.publish(d);
+        }
+    }
+    // Collect the answer to the last sample, so that the count is complete.
+    let end = Instant::now() + Duration::from_millis(200);
+    while let Ok(a) = rx.recv_timeout(end.saturating_duration_since(Instant::now())) {
+        inbox.take(a);
+    }
+    let stamp = if lockstep {
+        Time::from_secs_f64(sim.time())
+    } else {
+        Time::now_wall()
+    };
+    let _ = diag_pub.publish(sim.diagnostics(stamp, latency_values(&inbox.latency, overruns)));
+    let s = sim.stats();
+    let p = inbox.latency.percentiles();
+    eprintln!(
+        "pendulum-sim: {} ticks ({:.3} s sim time, {:.3} s wall), {} late, {} bad commands, {} overruns, {} end-stop ticks; loop latency {}",
+        s.ticks,
+        sim.time(),
+        start.elapsed().as_secs_f64(),
+        s.late_commands,
+        s.bad_commands,
+        overruns,
+        s.end_stop_ticks,
+        p.map_or("n/a".to_string(), |p| format!(
+            "p50 {} us, p99 {} us, max {} us over {}",
+            p.p50, p.p99, p.max, p.count
+        ))
+    );
+    if let Some(path) = latency_out {
+        inbox
+            .latency
+            .write_lines(std::path::Path::new(&path))
+            .with_context(|| format!("writing {path}"))?;
+    }
+    // Give the last messages time to be acknowledged before the participant goes away.
+    std::thread::sleep(Duration::from_millis(300));
+    Ok(())
+}
+
+fn latency_values(latency: &LatencyStats, overruns: u64) -> Vec<KeyValue> {
+    let mut v = vec![KeyValue::new("overruns", overruns)];
+    if let Some(p) = latency.percentiles() {
+        v.push(KeyValue::new("loop_latency_count", p.count));
+        v.push(KeyValue::new("loop_latency_p50_us", p.p50));
+        v.push(KeyValue::new("loop_latency_p99_us", p.p99));
+        v.push(KeyValue::new("loop_latency_max_us", p.max));
+    }
+    v
+}
