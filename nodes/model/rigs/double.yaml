@@ -8,5 +8,5 @@ limits: { position: 0.5, velocity: 2.0, acceleration: 30.0 }   # |y| m, |y'| m/s
 sensors:
   # 1000-line encoder x4 on a 20-tooth GT2 pulley (40 mm/rev): 4000 / 0.040 m = 100000 counts/m.
   cart_counts_per_metre: 100000.0
-  # 1000-line quadrature encoders x4.
-  link_counts_per_rev: [4000, 4000]
+  # 2500-line quadrature encoders x4 (see triple-table2.yaml).
+  link_counts_per_rev: [10000, 10000]

@@ -8,4 +8,4 @@ sensors:
   # 1000-line encoder x4 on a 20-tooth GT2 pulley (40 mm/rev): 4000 / 0.040 m = 100000 counts/m.
   cart_counts_per_metre: 100000.0
   # 1000-line quadrature encoder x4.
-  link_counts_per_rev: [4000]
+  link_counts_per_rev: [10000]

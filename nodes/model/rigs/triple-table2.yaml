@@ -15,5 +15,9 @@ sensors:
   # 20-tooth GT2 belt pulley (2 mm pitch) = 40 mm of belt per rev:
   # 4000 counts / 0.040 m = 100000 counts/m (10 um resolution).
   cart_counts_per_metre: 100000.0
-  # Links: 1000-line quadrature encoders decoded x4 = 4000 counts/rev (1.57 mrad).
-  link_counts_per_rev: [4000, 4000, 4000]
+  # Links: 2500-line quadrature encoders decoded x4 = 10000 counts/rev (0.63 mrad). The
+  # paper does not state its encoders; with 1000-line (4000 counts/rev) encoders the
+  # quantisation noise in the estimated rates makes the LQ balance chatter (measured: the
+  # cart acceleration swings by up to +-30 m/s^2 at rest, |theta1| up to 1.2 deg), see
+  # nodes/controller/tests/lockstep_balance.rs.
+  link_counts_per_rev: [10000, 10000, 10000]

@@ -14,7 +14,7 @@
 //! limits: { position: 0.5, velocity: 2.0, acceleration: 30.0 }
 //! sensors:
 //!   cart_counts_per_metre: 100000.0
-//!   link_counts_per_rev: [4000, 4000, 4000]
+//!   link_counts_per_rev: [10000, 10000, 10000]
 //! ```
 //!
 //! Unknown fields are rejected, every number must be finite and physically

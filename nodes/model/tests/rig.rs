@@ -29,7 +29,10 @@ fn shipped_rigs_parse_and_match_table2() {
     assert_eq!(triple.links[0].friction, 1.293e-3);
     assert_eq!(triple.gravity, 9.81);
     assert_eq!(triple.limits.acceleration, 30.0);
-    assert_eq!(triple.sensors.link_counts_per_rev, vec![4000, 4000, 4000]);
+    assert_eq!(
+        triple.sensors.link_counts_per_rev,
+        vec![10000, 10000, 10000]
+    );
     // Loading from the file path gives the same rig.
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/rigs/triple-table2.yaml");
     assert_eq!(Rig::load(path).unwrap(), triple);
@@ -96,14 +99,14 @@ fn missing_file_is_named() {
 #[test]
 fn structural_problems_are_named() {
     // wrong number of encoders
-    let text = builtin::TRIPLE_TABLE2.replace("[4000, 4000, 4000]", "[4000, 4000]");
+    let text = builtin::TRIPLE_TABLE2.replace("[10000, 10000, 10000]", "[4000, 4000]");
     let msg = err_of(&text);
     assert!(
         msg.contains("sensors.link_counts_per_rev: 2 entries"),
         "{msg}"
     );
     // zero counts
-    let text = builtin::TRIPLE_TABLE2.replace("[4000, 4000, 4000]", "[4000, 0, 4000]");
+    let text = builtin::TRIPLE_TABLE2.replace("[10000, 10000, 10000]", "[4000, 0, 4000]");
     let msg = err_of(&text);
     assert!(msg.contains("link_counts_per_rev[1] = 0"), "{msg}");
     // no links

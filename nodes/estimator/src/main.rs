@@ -1,0 +1,130 @@
+//! `pendulum-estimator`: `rcp/sample` → `joint_states` (see the crate doc).
+
+use std::time::Duration;
+
+use anyhow::Context as _;
+use pendulum_estimator::{Estimator, EstimatorConfig};
+use pendulum_model::Rig;
+use pendulum_msgs::io::ChannelMap;
+use pendulum_msgs::{DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpSample};
+use pendulum_ros::args::Args;
+use pendulum_ros::mio1::{Events, Interest, Poll, Token};
+use pendulum_ros::shutdown::Shutdown;
+use pendulum_ros::topics::{self, RigTopics};
+use pendulum_ros::{qos, RosEnv, RosNode};
+
+const USAGE: &str = "\
+usage: pendulum-estimator --rig FILE [options]
+  --rig FILE          rig file (YAML): encoder resolutions
+  --channels FILE     channel map (YAML); default: cart on encoder 0, links on 1..
+  --ns NAME           topic namespace (default cart_pendulum)
+  --rate HZ           the unit's sample rate (default 1000)
+  --bandwidth HZ      observer bandwidth (default 30)";
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pendulum-estimator: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> anyhow::Result<()> {
+    let mut args = Args::from_env(&[], USAGE)?;
+    let rig_path: String = args.required("rig")?;
+    let channels_path = args.opt("channels");
+    let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let cfg = EstimatorConfig {
+        rate_hz: args.get("rate", 1000.0)?,
+        bandwidth_hz: args.get("bandwidth", 30.0)?,
+    };
+    args.finish()?;
+
+    let rig = Rig::load(&rig_path)?;
+    let n = rig.links.len();
+    let channels = match &channels_path {
+        None => ChannelMap::for_links(n),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
+            ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
+        }
+    };
+    let mut est = Estimator::new(&rig, channels, &cfg)?;
+
+    let shutdown = Shutdown::install()?;
+    let env = RosEnv::from_env()?;
+    let topics = RigTopics::new(&ns);
+    let mut node = RosNode::new(&topics.node("estimator"), &env)?;
+    let stream = qos::stream();
+    let mut sample_sub = node.subscription::<RcpSample>(&topics.sample(), &stream)?;
+    let state_pub = node.publisher::<JointState>(&topics.joint_states(), &stream)?;
+    let diag_pub =
+        node.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, &qos::default_profile())?;
+    eprintln!(
+        "pendulum-estimator: {} -> {} ({} Hz, observer {} Hz)",
+        topics.sample(),
+        topics.joint_states(),
+        cfg.rate_hz,
+        cfg.bandwidth_hz
+    );
+
+    let mut poll = Poll::new()?;
+    poll.registry()
+        .register(&mut sample_sub, Token(0), Interest::READABLE)?;
+    let mut events = Events::with_capacity(8);
+    let (mut samples, mut bad, mut gaps) = (0u64, 0u64, 0u64);
+    let mut last_seq: Option<u32> = None;
+    let diag_every = (cfg.rate_hz.round() as u64).max(1);
+    while !shutdown.requested() {
+        poll.poll(&mut events, Some(Duration::from_millis(100)))?;
+        loop {
+            let sample = match sample_sub.take() {
+                Ok(Some((s, _))) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    bad += 1;
+                    eprintln!("pendulum-estimator: undecodable sample: {e}");
+                    continue;
+                }
+            };
+            if let Some(l) = last_seq {
+                gaps += sample.sequence.wrapping_sub(l).saturating_sub(1) as u64;
+            }
+            last_seq = Some(sample.sequence);
+            let js = est.step(&sample);
+            let stamp = js.header.clone();
+            state_pub
+                .publish(js)
+                .map_err(|e| anyhow::anyhow!("publish joint_states: {e}"))?;
+            samples += 1;
+            if samples % diag_every == 0 {
+                let d = DiagnosticArray {
+                    header: stamp,
+                    status: vec![DiagnosticStatus {
+                        level: if gaps > 0 || bad > 0 {
+                            DiagnosticStatus::WARN
+                        } else {
+                            DiagnosticStatus::OK
+                        },
+                        name: "pendulum_estimator".into(),
+                        message: format!("{samples} samples, {gaps} missing"),
+                        hardware_id: topics.namespace().into(),
+                        values: vec![
+                            KeyValue::new("samples", samples),
+                            KeyValue::new("missing_samples", gaps),
+                            KeyValue::new("undecodable_samples", bad),
+                            KeyValue::new("bridged_periods", est.bridged_periods),
+                            KeyValue::new("irregular_samples", est.irregular_samples),
+                        ],
+                    }],
+                };
+                let _ = diag_pub.publish(d);
+            }
+        }
+    }
+    eprintln!("pendulum-estimator: {samples} samples, {gaps} missing, {bad} undecodable");
+    std::thread::sleep(Duration::from_millis(200));
+    Ok(())
+}
