@@ -81,8 +81,8 @@ impl ChannelMap {
 
     /// Parses and validates a YAML channel map for a rig of `n_links` links.
     pub fn from_yaml(text: &str, n_links: usize) -> Result<Self, ChannelMapError> {
-        let m: ChannelMap = serde_yaml_ng::from_str(text)
-            .map_err(|e| ChannelMapError::Parse(e.to_string()))?;
+        let m: ChannelMap =
+            serde_yaml_ng::from_str(text).map_err(|e| ChannelMapError::Parse(e.to_string()))?;
         m.validate(n_links)?;
         Ok(m)
     }

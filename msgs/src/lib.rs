@@ -20,9 +20,7 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 pub mod io;
 pub mod std_types;
-pub use std_types::{
-    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Time,
-};
+pub use std_types::{Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Time};
 
 /// A ROS 2 message definition: its package, name, `.msg` text and direct dependencies.
 #[derive(Debug)]
@@ -142,7 +140,8 @@ pub fn from_cdr<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CdrError> {
         [0x00, 0x00] => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body),
         other => return Err(CdrError::Encapsulation(other)),
     };
-    r.map(|(v, _)| v).map_err(|e| CdrError::Decode(e.to_string()))
+    r.map(|(v, _)| v)
+        .map_err(|e| CdrError::Decode(e.to_string()))
 }
 
 /// `pendulum_msgs/msg/RcpSample` (see `msg/RcpSample.msg`).

@@ -62,7 +62,9 @@ pub static DIAGNOSTIC_ARRAY_DEF: MsgDef = MsgDef {
 };
 
 /// `builtin_interfaces/msg/Time`: seconds and nanoseconds since an epoch (ROS time or sim time).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Time {
     /// Whole seconds.
     pub sec: i32,

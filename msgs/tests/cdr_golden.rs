@@ -19,7 +19,11 @@ fn golden(name: &str) -> Vec<u8> {
 fn check<T: RosMessage + PartialEq + std::fmt::Debug>(value: T) {
     let name = T::DEF.name;
     let bytes = to_cdr(&value).unwrap();
-    assert_eq!(bytes, golden(name), "{name}: bytes differ from golden/{name}.hex");
+    assert_eq!(
+        bytes,
+        golden(name),
+        "{name}: bytes differ from golden/{name}.hex"
+    );
     let back: T = from_cdr(&bytes).unwrap();
     assert_eq!(back, value, "{name}: round trip");
 }
@@ -55,14 +59,20 @@ fn diagnostic_array() {
 
 #[test]
 fn bad_payloads_are_errors_not_panics() {
-    assert!(matches!(from_cdr::<RcpSample>(&[0, 1]), Err(CdrError::TooShort(2))));
+    assert!(matches!(
+        from_cdr::<RcpSample>(&[0, 1]),
+        Err(CdrError::TooShort(2))
+    ));
     assert!(matches!(
         from_cdr::<RcpSample>(&[0, 7, 0, 0, 1, 2, 3]),
         Err(CdrError::Encapsulation(_))
     ));
     let full = to_cdr(&samples::rcp_sample()).unwrap();
     for cut in 4..full.len() {
-        assert!(from_cdr::<RcpSample>(&full[..cut]).is_err(), "cut at {cut} decoded");
+        assert!(
+            from_cdr::<RcpSample>(&full[..cut]).is_err(),
+            "cut at {cut} decoded"
+        );
     }
     // A string length pointing past the end.
     let mut js = to_cdr(&samples::joint_state()).unwrap();

@@ -50,7 +50,11 @@ fn parse_msg(package: &str, text: &str) -> Vec<Field> {
         if rest.contains('=') {
             continue; // constant
         }
-        let name = rest.split_whitespace().next().expect("field name").to_string();
+        let name = rest
+            .split_whitespace()
+            .next()
+            .expect("field name")
+            .to_string();
         let (base, card) = match ty.find('[') {
             None => (ty, Card::One),
             Some(i) => {
@@ -368,7 +372,12 @@ fn check<T: RosMessage>(value: &T) {
     let shape = value.serialize(ShapeSer).expect("shape");
     let mut errs = vec![];
     compare(T::DEF, &shape, T::DEF.name, &mut errs);
-    assert!(errs.is_empty(), "{} disagrees:\n{}", T::DEF.name, errs.join("\n"));
+    assert!(
+        errs.is_empty(),
+        "{} disagrees:\n{}",
+        T::DEF.name,
+        errs.join("\n")
+    );
 }
 
 #[test]

@@ -53,7 +53,12 @@ pub fn rcp_command() -> RcpCommand {
 pub fn joint_state() -> JointState {
     JointState {
         header: header(),
-        name: vec!["cart".into(), "theta1".into(), "theta2".into(), "theta3".into()],
+        name: vec![
+            "cart".into(),
+            "theta1".into(),
+            "theta2".into(),
+            "theta3".into(),
+        ],
         position: vec![0.01, -3.14159, 0.5, -0.25],
         velocity: vec![0.1, 2.0, -1.0, 0.0],
         effort: vec![1.0],

@@ -131,7 +131,12 @@ mod tests {
     use super::*;
 
     fn parse(s: &str) -> Args {
-        Args::parse(s.split_whitespace().map(String::from), &["lockstep"], "usage").unwrap()
+        Args::parse(
+            s.split_whitespace().map(String::from),
+            &["lockstep"],
+            "usage",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -144,7 +149,11 @@ mod tests {
         assert_eq!(a.positional(), vec!["pos".to_string()]);
         a.finish().unwrap();
         let mut a = parse("--rate abc --bogus 1");
-        assert!(a.get("rate", 1.0f64).unwrap_err().problem.contains("--rate"));
+        assert!(a
+            .get("rate", 1.0f64)
+            .unwrap_err()
+            .problem
+            .contains("--rate"));
         assert!(a.finish().unwrap_err().problem.contains("--bogus"));
     }
 }

@@ -14,8 +14,8 @@ use std::net::Ipv4Addr;
 use std::time::{Duration, Instant};
 
 use pendulum_msgs::RosMessage;
-pub use ros2_client::{MessageInfo, Publisher, QosProfile, Subscription};
 use ros2_client::{dds::rustdds, Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
+pub use ros2_client::{MessageInfo, Publisher, QosProfile, Subscription};
 
 pub mod args;
 pub mod qos;
@@ -77,7 +77,10 @@ impl RosEnv {
         let localhost_only = match range.as_deref() {
             Some("SUBNET") | Some("SYSTEM_DEFAULT") => false,
             Some("LOCALHOST") | Some("OFF") => true,
-            _ => !matches!(get("ROS_LOCALHOST_ONLY").as_deref().map(str::trim), Some("0")),
+            _ => !matches!(
+                get("ROS_LOCALHOST_ONLY").as_deref().map(str::trim),
+                Some("0")
+            ),
         };
         Ok(RosEnv {
             domain_id,

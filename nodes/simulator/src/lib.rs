@@ -302,9 +302,10 @@ impl Simulator {
     /// The cart acceleration [m/s²] currently applied.
     pub fn applied_acceleration(&self) -> f64 {
         match &self.active {
-            Some(c) if c.flags & RcpCommand::FLAG_ARM != 0 => {
-                self.cfg.channels.volts_to_accel(c.dac[self.cfg.channels.accel_dac])
-            }
+            Some(c) if c.flags & RcpCommand::FLAG_ARM != 0 => self
+                .cfg
+                .channels
+                .volts_to_accel(c.dac[self.cfg.channels.accel_dac]),
             _ => 0.0,
         }
     }
@@ -435,10 +436,7 @@ impl Simulator {
             status: vec![DiagnosticStatus {
                 level,
                 name: "pendulum_sim: rcp".into(),
-                message: format!(
-                    "{} late, {} bad commands",
-                    s.late_commands, s.bad_commands
-                ),
+                message: format!("{} late, {} bad commands", s.late_commands, s.bad_commands),
                 hardware_id: format!("sim:{}", self.cfg.frame_id),
                 values,
             }],
@@ -458,7 +456,11 @@ fn quantise(rng: &mut rng::SplitMix64, counts: f64, noise: f64) -> i32 {
 }
 
 /// An initial state: equilibrium-relative angles plus perturbations, e.g. upright with θ1 = 5°.
-pub fn initial_state(model: &CartPendulum, angles: &[f64], cart: f64) -> Result<Vec<f64>, SimError> {
+pub fn initial_state(
+    model: &CartPendulum,
+    angles: &[f64],
+    cart: f64,
+) -> Result<Vec<f64>, SimError> {
     let n = model.n_links();
     if angles.len() != n {
         return Err(SimError::Config(format!(

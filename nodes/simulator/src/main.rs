@@ -154,7 +154,9 @@ fn run() -> anyhow::Result<()> {
     let wait = Duration::from_secs_f64(wait_timeout);
     let got = node.wait_for_subscribers(&sample_pub, wait_subscribers, wait, stop);
     let cmd_pubs = node.wait_for_publishers(&command_sub, 1, wait, stop);
-    eprintln!("pendulum-sim: {got} sample subscriber(s), {cmd_pubs} command publisher(s); starting");
+    eprintln!(
+        "pendulum-sim: {got} sample subscriber(s), {cmd_pubs} command publisher(s); starting"
+    );
 
     // Commands are received on their own thread so that their arrival time is exact while the
     // main thread sleeps until the next tick.
