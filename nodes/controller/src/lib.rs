@@ -349,6 +349,19 @@ impl SampleIndex {
             .find(|(s, _)| *s == stamp)
             .map(|&(_, q)| q)
     }
+
+    /// The sequence of the sample with `stamp` if it is known; otherwise inferred from the
+    /// newest known sample and the sample period `period_s` (samples are stamped at their
+    /// ticks, so the stamp difference is a whole number of periods up to jitter). `None` if no
+    /// sample is known at all. The flag says whether the answer is exact.
+    pub fn lookup_or_infer(&self, stamp: Time, period_s: f64) -> Option<(u32, bool)> {
+        if let Some(q) = self.lookup(stamp) {
+            return Some((q, true));
+        }
+        let &(s, q) = self.entries.back()?;
+        let k = ((stamp.as_nanos() - s.as_nanos()) as f64 * 1e-9 / period_s).round();
+        Some((q.wrapping_add(k as i64 as u32), false))
+    }
 }
 
 #[cfg(test)]
@@ -441,5 +454,18 @@ mod tests {
         }
         assert_eq!(idx.lookup(Time::from_nanos(9_000_000)), Some(9));
         assert_eq!(idx.lookup(Time::from_nanos(2_000_000)), None, "evicted");
+        // A stamp one period (plus jitter) past the newest sample is inferred as the next one.
+        assert_eq!(
+            idx.lookup_or_infer(Time::from_nanos(11_000_000 + 200_000), 1e-3),
+            Some((11, false))
+        );
+        assert_eq!(
+            idx.lookup_or_infer(Time::from_nanos(9_000_000), 1e-3),
+            Some((9, true))
+        );
+        assert_eq!(
+            SampleIndex::new(2).lookup_or_infer(Time::default(), 1e-3),
+            None
+        );
     }
 }

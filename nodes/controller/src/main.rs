@@ -23,7 +23,8 @@ usage: pendulum-controller --rig FILE [options]
   --equilibrium E        e.g. up-up-up (default: all up)
   --q Q1,..,Q9           diagonal of Q (default 100 on positions, 1 on rates, 10 on int y)
   --r R                  input weight (default 1)
-  --max-angle DEG        disarm when a joint is further from the equilibrium (default 30)";
+  --max-angle DEG        disarm when a joint is further from the equilibrium (default 30)
+  --rate HZ              the unit's sample rate (default 1000)";
 
 const SAMPLES: Token = Token(0);
 const STATES: Token = Token(1);
@@ -51,6 +52,7 @@ fn run() -> anyhow::Result<()> {
         .transpose()
         .context("--r")?;
     let max_angle: f64 = args.get("max-angle", 30.0)?;
+    let period = 1.0 / args.get::<f64>("rate", 1000.0)?;
     args.finish()?;
 
     let rig = Rig::load(&rig_path)?;
@@ -109,7 +111,12 @@ fn run() -> anyhow::Result<()> {
     let (mut seq, mut bad_states, mut unmatched) = (0u32, 0u64, 0u64);
     let mut reported_fault = false;
     while !shutdown.requested() {
-        poll.poll(&mut events, Some(Duration::from_millis(100)))?;
+        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
+            if e.kind() == std::io::ErrorKind::Interrupted {
+                continue;
+            }
+            return Err(e.into());
+        }
         // Samples first: a state's sample is (nearly always) already here, one hop away.
         while let Ok(Some((s, _))) = sample_sub.take() {
             index.insert(s.header.stamp, s.sequence);
@@ -138,16 +145,21 @@ fn run() -> anyhow::Result<()> {
                 eprintln!("pendulum-controller: FAULT, outputs disarmed: {f}");
                 reported_fault = true;
             }
-            let answers = match index.lookup(js.header.stamp) {
-                Some(a) => a,
-                None => {
-                    while let Ok(Some((s, _))) = sample_sub.take() {
-                        index.insert(s.header.stamp, s.sequence);
-                    }
-                    index.lookup(js.header.stamp).unwrap_or_else(|| {
+            if index.lookup(js.header.stamp).is_none() {
+                while let Ok(Some((s, _))) = sample_sub.take() {
+                    index.insert(s.header.stamp, s.sequence);
+                }
+            }
+            let answers = match index.lookup_or_infer(js.header.stamp, period) {
+                Some((a, exact)) => {
+                    if !exact {
                         unmatched += 1;
-                        0
-                    })
+                    }
+                    a
+                }
+                None => {
+                    unmatched += 1;
+                    0
                 }
             };
             seq = seq.wrapping_add(1);
@@ -172,7 +184,7 @@ fn run() -> anyhow::Result<()> {
                         values: vec![
                             KeyValue::new("commands", seq),
                             KeyValue::new("bad_states", bad_states),
-                            KeyValue::new("unmatched_states", unmatched),
+                            KeyValue::new("inferred_sample_sequences", unmatched),
                             KeyValue::new("u", format!("{:.4}", out.u)),
                             KeyValue::new("integral_y", format!("{:.5}", ctrl.integral())),
                         ],
@@ -183,7 +195,7 @@ fn run() -> anyhow::Result<()> {
         }
     }
     eprintln!(
-        "pendulum-controller: {seq} commands, {bad_states} bad states, {unmatched} unmatched{}",
+        "pendulum-controller: {seq} commands, {bad_states} bad states, {unmatched} sample sequences inferred{}",
         ctrl.fault()
             .map(|f| format!(", fault: {f}"))
             .unwrap_or_default()

@@ -78,7 +78,12 @@ fn run() -> anyhow::Result<()> {
     let mut last_seq: Option<u32> = None;
     let diag_every = (cfg.rate_hz.round() as u64).max(1);
     while !shutdown.requested() {
-        poll.poll(&mut events, Some(Duration::from_millis(100)))?;
+        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
+            if e.kind() == std::io::ErrorKind::Interrupted {
+                continue;
+            }
+            return Err(e.into());
+        }
         loop {
             let sample = match sample_sub.take() {
                 Ok(Some((s, _))) => s,

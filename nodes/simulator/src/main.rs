@@ -67,16 +67,31 @@ struct Arrival {
 struct Inbox {
     pending: Vec<RcpCommand>,
     latency: LatencyStats,
-    published_at: Option<(u32, Instant)>,
+    /// (sequence, publish instant) of the last samples, oldest first.
+    published: std::collections::VecDeque<(u32, Instant)>,
 }
 
 impl Inbox {
+    /// How many published samples are remembered for matching late answers.
+    const HISTORY: usize = 256;
+
+    fn published(&mut self, seq: u32, at: Instant) {
+        if self.published.len() == Self::HISTORY {
+            self.published.pop_front();
+        }
+        self.published.push_back((seq, at));
+    }
+
     fn take(&mut self, a: Arrival) {
-        if let Some((seq, t)) = self.published_at {
-            if a.cmd.answers_sample == seq {
-                self.latency
-                    .record(a.at.saturating_duration_since(t).as_micros() as u32);
-            }
+        // The first answer to a sample counts (late ones too, so that the tail is measured).
+        if let Some(i) = self
+            .published
+            .iter()
+            .rposition(|(s, _)| *s == a.cmd.answers_sample)
+        {
+            let (_, t) = self.published.remove(i).expect("index from rposition");
+            self.latency
+                .record(a.at.saturating_duration_since(t).as_micros() as u32);
         }
         self.pending.push(a.cmd);
     }
@@ -170,7 +185,12 @@ fn run() -> anyhow::Result<()> {
                 .register(&mut command_sub, Token(0), Interest::READABLE)?;
             let mut events = Events::with_capacity(8);
             while !rx_shutdown.requested() {
-                poll.poll(&mut events, Some(Duration::from_millis(100)))?;
+                if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
+                    if e.kind() == std::io::ErrorKind::Interrupted {
+                        continue;
+                    }
+                    return Err(e.into());
+                }
                 loop {
                     match command_sub.take() {
                         Ok(Some((cmd, _info))) => {
@@ -252,7 +272,7 @@ fn run() -> anyhow::Result<()> {
         sample_pub
             .publish(out.sample)
             .map_err(|e| anyhow::anyhow!("publish sample {seq}: {e}"))?;
-        inbox.published_at = Some((seq, Instant::now()));
+        inbox.published(seq, Instant::now());
         truth_pub
             .publish(out.true_state)
             .map_err(|e| anyhow::anyhow!("publish true state: {e}"))?;
