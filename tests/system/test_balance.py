@@ -33,7 +33,7 @@ def test_balance_sim_stays_up_and_records_everything(tmp_path):
 
     # The acceptance figures, from the run's own summary.
     assert summary["max_abs_y_m_after_settle"] < 0.05, summary
-    assert max(summary["max_abs_theta_deg_after_settle"]) < 1.0, summary
+    assert max(summary["max_abs_theta_deg_after_settle"].values()) < 1.0, summary
     assert summary["duration_s"] > 19.9, summary
     assert all(v == 0 for v in summary["sequence_gaps"].values()), summary
     assert summary["rcp_sample_sequence_gaps"] == 0, summary
