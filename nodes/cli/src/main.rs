@@ -7,6 +7,7 @@
 //! | `pendulum bag info FILE` | topics, types, counts, time span, sequence gaps, metadata |
 //! | `pendulum bag summary FILE [--settle S] [--ns NS] [--json OUT]` | run summary (see [`bag::summary`]) |
 //! | `pendulum bag plot FILE OUT.png [--ns NS]` | cart position, link angles and control of a run |
+//! | `pendulum linearize --rig FILE [--equilibrium E] [--lqr]` | A, B at an equilibrium (and the LQR gain) as JSON |
 //!
 //! Exit codes: 0 success, 1 failure, 2 usage error. No subcommand touches DDS.
 //!
@@ -16,6 +17,7 @@
 use std::process::ExitCode;
 
 mod bag;
+mod linearize;
 
 /// A failed command: wrong usage (exit 2, usage printed) or a failure (exit 1).
 #[derive(Debug)]
@@ -64,7 +66,10 @@ type Command = (
 );
 
 /// Every subcommand group.
-const COMMANDS: &[Command] = &[("bag", bag::USAGE, bag::run)];
+const COMMANDS: &[Command] = &[
+    ("bag", bag::USAGE, bag::run),
+    ("linearize", linearize::USAGE, linearize::run),
+];
 
 fn usage() -> String {
     let mut s = String::from("usage: pendulum <command> ...\n\ncommands:\n");

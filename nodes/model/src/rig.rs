@@ -97,13 +97,12 @@ pub struct Rig {
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
     /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {error}")]
     Io {
         /// File path.
         path: String,
-        /// Underlying I/O error.
-        #[source]
-        source: std::io::Error,
+        /// Underlying I/O error (in the message; not chained, so that it is printed once).
+        error: std::io::Error,
     },
     /// The text is not valid YAML for a [`Rig`] (syntax, missing or unknown field, wrong type).
     #[error("{path}: {message}")]
@@ -135,9 +134,9 @@ impl Rig {
     pub fn load(path: impl AsRef<Path>) -> Result<Rig, RigError> {
         let path = path.as_ref();
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| RigError::Io {
             path: origin.clone(),
-            source,
+            error,
         })?;
         Self::parse(&text, &origin)
     }
