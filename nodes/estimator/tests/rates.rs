@@ -44,7 +44,7 @@ fn run(noise_counts: f64, bandwidth_hz: f64) -> Vec<(f64, f64, f64)> {
         },
     )
     .unwrap();
-    let mut sums = vec![(0.0, 0.0, 0.0f64); 4];
+    let mut sums = [(0.0, 0.0, 0.0f64); 4];
     let mut count = 0.0;
     let mut cmds = vec![];
     for k in 0..6000u32 {
@@ -52,12 +52,12 @@ fn run(noise_counts: f64, bandwidth_hz: f64) -> Vec<(f64, f64, f64)> {
         let out = sim.tick(&cmds, Time::from_secs_f64(t));
         let js = est.step(&out.sample);
         if t >= 1.0 {
-            for j in 0..4 {
+            for (j, sum) in sums.iter_mut().enumerate() {
                 let ep = js.position[j] - out.true_state.position[j];
                 let ev = js.velocity[j] - out.true_state.velocity[j];
-                sums[j].0 += ep * ep;
-                sums[j].1 += ev * ev;
-                sums[j].2 = sums[j].2.max(out.true_state.velocity[j].abs());
+                sum.0 += ep * ep;
+                sum.1 += ev * ev;
+                sum.2 = sum.2.max(out.true_state.velocity[j].abs());
             }
             count += 1.0;
         }
