@@ -32,7 +32,7 @@ def samples():
         header, 7, 42, 1, [0.5, -0.25, 0.0, 1.0, -1.0, 0.125, 0.75], [-0.5, 0.0625],
         [1.5, -10.0, 10.0, 0.0], 0x3C, [40000.0, 0.0, 1000.5, 1.0])
     yield "JointState", JointState(
-        header, ["cart", "theta1", "theta2", "theta3"], [0.01, -3.14159, 0.5, -0.25],
+        header, ["cart", "theta1", "theta2", "theta3"], [0.01, -3.25, 0.5, -0.25],
         [0.1, 2.0, -1.0, 0.0], [1.0])
     yield "Clock", Clock(time)
     yield "DiagnosticArray", DiagnosticArray(header, [DiagnosticStatus(

@@ -59,7 +59,7 @@ pub fn joint_state() -> JointState {
             "theta2".into(),
             "theta3".into(),
         ],
-        position: vec![0.01, -3.14159, 0.5, -0.25],
+        position: vec![0.01, -3.25, 0.5, -0.25],
         velocity: vec![0.1, 2.0, -1.0, 0.0],
         effort: vec![1.0],
     }
