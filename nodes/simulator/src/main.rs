@@ -31,6 +31,8 @@ usage: pendulum-sim --rig FILE [options]
   --wait-subscribers N    wait for N subscribers of rcp/sample and a command publisher before
                           the first tick (default 2: estimator and recorder)
   --wait-timeout S        give up waiting after S seconds and start anyway (default 20)
+  --start-delay S         after the subscribers matched, wait S seconds more before the first
+                          tick, so that every reader is ready for sample 1 (default 0.5)
   --step-timeout S        lockstep: wait at most S seconds for a command (default 2)
   --latency-out FILE      write every measured loop latency [us], one per line, at exit";
 
@@ -113,6 +115,7 @@ fn run() -> anyhow::Result<()> {
     let wait_subscribers: usize = args.get("wait-subscribers", 2)?;
     let wait_timeout: f64 = args.get("wait-timeout", 20.0)?;
     let step_timeout: f64 = args.get("step-timeout", 2.0)?;
+    let start_delay: f64 = args.get("start-delay", 0.5)?;
     let latency_out = args.opt("latency-out");
     args.finish()?;
 
