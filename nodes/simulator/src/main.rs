@@ -172,6 +172,9 @@ fn run() -> anyhow::Result<()> {
     let wait = Duration::from_secs_f64(wait_timeout);
     let got = node.wait_for_subscribers(&sample_pub, wait_subscribers, wait, stop);
     let cmd_pubs = node.wait_for_publishers(&command_sub, 1, wait, stop);
+    // A writer counts a reader as matched before the reader has finished matching the writer;
+    // a sample published in between is lost to a volatile reader (SPEC §7).
+    std::thread::sleep(Duration::from_secs_f64(start_delay.clamp(0.0, 60.0)));
     eprintln!(
         "pendulum-sim: {got} sample subscriber(s), {cmd_pubs} command publisher(s); starting"
     );
