@@ -28,6 +28,8 @@
 //! The controller reads `rcp/sample` only to learn which sample sequence a joint state's stamp
 //! belongs to ([`SampleIndex`]), so that each command names the sample it answers.
 
+pub mod two_dof;
+
 use std::collections::VecDeque;
 
 use nalgebra::DMatrix;

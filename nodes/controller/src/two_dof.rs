@@ -1,0 +1,659 @@
+//! The 2-DOF swing-up controller of paper 1 (Fig. 8–9): feedforward u*(t) plus time-varying
+//! LQ feedback `u = u*(τ) − K(τ) (x − x*(τ))` along a planned transition, then the constant LQR
+//! at the target equilibrium; a feedforward-only mode for comparison; and a safe stop.
+//!
+//! Time τ is the plan time: the joint state's stamp minus the stamp at which the run started.
+//! State x = [y, θ1…θN, ẏ, θ̇1…θ̇N, ∫y] (2N+3); the controller integrates ∫y itself from the
+//! estimated y (from the start of the run).
+//!
+//! ## Modes
+//!
+//! | mode | output | leaves for |
+//! |---|---|---|
+//! | `Idle` | disarmed, u = 0 | `Feedforward` / `TwoDof` on [`TwoDof::start`] |
+//! | `Feedforward` | u*(τ) | `Balance` at τ ≥ T; `SafeStop` on a rail or divergence limit |
+//! | `TwoDof` | u*(τ) − K(τ)(x − x*(τ)) | same |
+//! | `Balance` | −K_f (x − x_target) | `SafeStop` on a rail or angle limit |
+//! | `SafeStop` | brakes the cart to rest (|u| ≤ the rig's limit), then disarmed | `Idle` on [`TwoDof::reset`] |
+//!
+//! The safe stop is entered when the cart comes within `rail_margin` of the rail end, when the
+//! tracking error ‖x − x*‖ (angles only, wrapped) exceeds `max_tracking_error` while tracking,
+//! when a joint leaves `max_balance_angle` of the target in balance, or on [`TwoDof::stop`].
+
+use pendulum_msgs::JointState;
+
+/// Errors of building a reference or stepping the controller.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TwoDofError {
+    /// The plan's arrays do not fit together.
+    #[error("plan: {0}")]
+    BadPlan(String),
+    /// A joint state that cannot be used.
+    #[error("bad joint state: {0}")]
+    BadState(String),
+}
+
+/// How u*(t) is interpolated between plan points: as the collocation scheme assumed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Piecewise linear (trapezoidal collocation).
+    Linear,
+    /// Piecewise quadratic through (t_k, t_k+½, t_k+1) (Hermite–Simpson; the plan points
+    /// include the interval midpoints, so P = 2N + 1).
+    QuadraticMidpoints,
+}
+
+/// A planned trajectory to track: x*(t), u*(t), K(t) on a time grid, and the final LQR gain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    n: usize,
+    times: Vec<f64>,
+    states: Vec<f64>,
+    inputs: Vec<f64>,
+    gains: Vec<f64>,
+    final_gain: Vec<f64>,
+    interpolation: Interpolation,
+}
+
+/// The reference at one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefPoint {
+    /// x*(τ) (2N+3).
+    pub x: Vec<f64>,
+    /// u*(τ) [m/s²].
+    pub u: f64,
+    /// K(τ) (2N+3).
+    pub k: Vec<f64>,
+}
+
+impl Reference {
+    /// A reference from plan arrays: `times` (P, increasing from 0), `states` (P × n
+    /// row-major), `inputs` (P), `gains` (P × n row-major), `final_gain` (n).
+    pub fn new(
+        times: Vec<f64>,
+        states: Vec<f64>,
+        inputs: Vec<f64>,
+        gains: Vec<f64>,
+        final_gain: Vec<f64>,
+        state_dim: usize,
+        interpolation: Interpolation,
+    ) -> Result<Self, TwoDofError> {
+        let p = times.len();
+        let n = state_dim;
+        let bad = |m: String| Err(TwoDofError::BadPlan(m));
+        if p < 2 || n < 5 || (n - 3) % 2 != 0 {
+            return bad(format!("{p} points of state dimension {n}"));
+        }
+        if states.len() != p * n || inputs.len() != p || gains.len() != p * n {
+            return bad(format!(
+                "{p} points need {} states, {p} inputs and {} gains; got {}, {} and {}",
+                p * n,
+                p * n,
+                states.len(),
+                inputs.len(),
+                gains.len()
+            ));
+        }
+        if final_gain.len() != n {
+            return bad(format!(
+                "final gain has {} entries, expected {n}",
+                final_gain.len()
+            ));
+        }
+        let all = times
+            .iter()
+            .chain(&states)
+            .chain(&inputs)
+            .chain(&gains)
+            .chain(&final_gain);
+        if all.into_iter().any(|v| !v.is_finite()) {
+            return bad("non-finite value".into());
+        }
+        if times[0].abs() > 1e-12 || times.windows(2).any(|w| w[1] <= w[0]) {
+            return bad("times must start at 0 and increase".into());
+        }
+        if interpolation == Interpolation::QuadraticMidpoints && p % 2 == 0 {
+            return bad(format!(
+                "{p} points: Hermite–Simpson plans have 2N+1 (with midpoints)"
+            ));
+        }
+        Ok(Reference {
+            n,
+            times,
+            states,
+            inputs,
+            gains,
+            final_gain,
+            interpolation,
+        })
+    }
+
+    /// Duration T [s].
+    pub fn duration(&self) -> f64 {
+        *self.times.last().expect("at least two points")
+    }
+
+    /// State dimension 2N+3.
+    pub fn state_dim(&self) -> usize {
+        self.n
+    }
+
+    /// The final state x*(T) (the target equilibrium).
+    pub fn target(&self) -> &[f64] {
+        &self.states[self.states.len() - self.n..]
+    }
+
+    /// The LQR gain at the target.
+    pub fn final_gain(&self) -> &[f64] {
+        &self.final_gain
+    }
+
+    /// The reference at plan time `tau` [s], clamped to [0, T]. x* and K are interpolated
+    /// linearly; u* as the scheme assumed.
+    pub fn at(&self, tau: f64) -> RefPoint {
+        let t = tau.clamp(0.0, self.duration());
+        let p = self.times.len();
+        // Interval [i, i+1] containing t.
+        let i = match self.times.partition_point(|&x| x <= t) {
+            0 => 0,
+            j => (j - 1).min(p - 2),
+        };
+        let (t0, t1) = (self.times[i], self.times[i + 1]);
+        let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+        let n = self.n;
+        let lerp = |v: &[f64], j: usize| v[i * n + j] * (1.0 - s) + v[(i + 1) * n + j] * s;
+        let x = (0..n).map(|j| lerp(&self.states, j)).collect();
+        let k = (0..n).map(|j| lerp(&self.gains, j)).collect();
+        let u = match self.interpolation {
+            Interpolation::Linear => self.inputs[i] * (1.0 - s) + self.inputs[i + 1] * s,
+            Interpolation::QuadraticMidpoints => {
+                // The interval of the scheme: points (2m, 2m+1, 2m+2).
+                let m = (i / 2) * 2;
+                let (ta, tb) = (self.times[m], self.times[m + 2]);
+                let r = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+                let (ua, um, ub) = (self.inputs[m], self.inputs[m + 1], self.inputs[m + 2]);
+                // Lagrange basis on r = 0, ½, 1.
+                ua * (2.0 * r - 1.0) * (r - 1.0)
+                    + um * 4.0 * r * (1.0 - r)
+                    + ub * r * (2.0 * r - 1.0)
+            }
+        };
+        RefPoint { x, u, k }
+    }
+}
+
+/// The controller's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Outputs off, waiting for a start.
+    Idle,
+    /// Feedforward only: u*(τ).
+    Feedforward,
+    /// Feedforward plus time-varying LQ feedback.
+    TwoDof,
+    /// Constant LQR at the target after T.
+    Balance,
+    /// Braking the cart to rest, then outputs off.
+    SafeStop,
+}
+
+impl Mode {
+    /// Lower-case name (`idle`, `feedforward`, `two-dof`, `balance`, `safe-stop`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Idle => "idle",
+            Mode::Feedforward => "feedforward",
+            Mode::TwoDof => "two-dof",
+            Mode::Balance => "balance",
+            Mode::SafeStop => "safe-stop",
+        }
+    }
+}
+
+/// Limits of the 2-DOF controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwoDofLimits {
+    /// Largest |u| [m/s²] (the rig's acceleration limit).
+    pub u_max: f64,
+    /// Rail half-length [m].
+    pub rail: f64,
+    /// Safe stop when |y| > rail − rail_margin [m].
+    pub rail_margin: f64,
+    /// Safe stop while tracking when the largest angle error |θ − θ*| exceeds this [rad].
+    pub max_tracking_error: f64,
+    /// Safe stop in balance when a joint is further than this from the target [rad].
+    pub max_balance_angle: f64,
+    /// Safe stop braking: u = −ẏ / brake_time, clamped to u_max [s].
+    pub brake_time: f64,
+    /// Below this |ẏ| [m/s] the safe stop turns the outputs off.
+    pub rest_speed: f64,
+}
+
+impl TwoDofLimits {
+    /// Defaults for a rig with acceleration limit `u_max` and rail half-length `rail`:
+    /// 5 cm rail margin, 0.5 rad tracking error, 30° in balance, 50 ms braking, 1 cm/s rest.
+    pub fn for_rig(u_max: f64, rail: f64) -> Self {
+        TwoDofLimits {
+            u_max,
+            rail,
+            rail_margin: 0.05,
+            max_tracking_error: 0.5,
+            max_balance_angle: 30f64.to_radians(),
+            brake_time: 0.05,
+            rest_speed: 0.01,
+        }
+    }
+}
+
+/// One control decision.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwoDofOutput {
+    /// Cart acceleration [m/s²].
+    pub u: f64,
+    /// Outputs armed.
+    pub armed: bool,
+    /// Mode after this step.
+    pub mode: Mode,
+    /// Plan time τ [s] (0 when idle).
+    pub plan_time: f64,
+    /// Largest |angle − reference| [rad] (0 when not tracking).
+    pub tracking_error: f64,
+}
+
+/// The 2-DOF controller state machine (pure: joint states in, decisions out).
+pub struct TwoDof {
+    reference: Reference,
+    limits: TwoDofLimits,
+    n_links: usize,
+    names: Vec<String>,
+    mode: Mode,
+    t0: Option<f64>,
+    last_t: Option<f64>,
+    int_y: f64,
+    reason: String,
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+impl TwoDof {
+    /// A controller tracking `reference` within `limits`.
+    pub fn new(reference: Reference, limits: TwoDofLimits) -> Self {
+        let n_links = (reference.state_dim() - 3) / 2;
+        let mut names = vec!["cart".to_string()];
+        names.extend((1..=n_links).map(|i| format!("theta{i}")));
+        TwoDof {
+            reference,
+            limits,
+            n_links,
+            names,
+            mode: Mode::Idle,
+            t0: None,
+            last_t: None,
+            int_y: 0.0,
+            reason: "started idle".into(),
+        }
+    }
+
+    /// The reference being tracked.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Why the last mode change happened.
+    pub fn reason(&self) -> &str {
+        &self.reason
+    }
+
+    fn set(&mut self, mode: Mode, reason: String) {
+        self.mode = mode;
+        self.reason = reason;
+    }
+
+    /// Starts tracking at the next joint state (feedforward only if `feedforward_only`).
+    /// Only from `Idle`; returns whether it started.
+    pub fn start(&mut self, feedforward_only: bool) -> bool {
+        if self.mode != Mode::Idle {
+            return false;
+        }
+        let mode = if feedforward_only {
+            Mode::Feedforward
+        } else {
+            Mode::TwoDof
+        };
+        self.t0 = None;
+        self.last_t = None;
+        self.int_y = 0.0;
+        self.set(mode, "start requested".into());
+        true
+    }
+
+    /// Brakes to a safe stop (from any mode but `Idle`).
+    pub fn stop(&mut self, reason: &str) {
+        if self.mode != Mode::Idle && self.mode != Mode::SafeStop {
+            self.set(Mode::SafeStop, reason.to_string());
+        }
+    }
+
+    /// Back to `Idle` (outputs off).
+    pub fn reset(&mut self) {
+        self.t0 = None;
+        self.set(Mode::Idle, "reset".into());
+    }
+
+    fn state_of(&self, js: &JointState) -> Result<Vec<f64>, TwoDofError> {
+        let n = self.n_links;
+        if js.name != self.names {
+            return Err(TwoDofError::BadState(format!(
+                "names {:?}, expected {:?}",
+                js.name, self.names
+            )));
+        }
+        if js.position.len() != n + 1 || js.velocity.len() != n + 1 {
+            return Err(TwoDofError::BadState(format!(
+                "{} positions and {} velocities, expected {}",
+                js.position.len(),
+                js.velocity.len(),
+                n + 1
+            )));
+        }
+        if js
+            .position
+            .iter()
+            .chain(&js.velocity)
+            .any(|v| !v.is_finite())
+        {
+            return Err(TwoDofError::BadState("non-finite value".into()));
+        }
+        Ok(js.position.iter().chain(&js.velocity).copied().collect())
+    }
+
+    /// One step for joint state `js` (its stamp is the time). A bad state is an error and
+    /// changes nothing.
+    pub fn step(&mut self, js: &JointState) -> Result<TwoDofOutput, TwoDofError> {
+        let q = self.state_of(js)?;
+        let n = self.n_links;
+        let t = js.header.stamp.as_secs_f64();
+        if matches!(self.mode, Mode::Feedforward | Mode::TwoDof) && self.t0.is_none() {
+            self.t0 = Some(t);
+        }
+        let dt = self.last_t.map_or(0.0, |l| (t - l).clamp(0.0, 0.1));
+        self.last_t = Some(t);
+        self.int_y += q[0] * dt;
+        let mut x = q;
+        x.push(self.int_y);
+        let tau = self.t0.map_or(0.0, |t0| t - t0);
+        let lim = self.limits.clone();
+
+        if matches!(self.mode, Mode::Feedforward | Mode::TwoDof | Mode::Balance)
+            && x[0].abs() > lim.rail - lim.rail_margin
+        {
+            self.set(
+                Mode::SafeStop,
+                format!(
+                    "cart at {:.3} m, within {} m of the rail end",
+                    x[0], lim.rail_margin
+                ),
+            );
+        }
+        if matches!(self.mode, Mode::Feedforward | Mode::TwoDof) && tau >= self.reference.duration()
+        {
+            self.set(
+                Mode::Balance,
+                format!("plan finished at {:.3} s", self.reference.duration()),
+            );
+        }
+
+        let mut tracking_error = 0.0;
+        let (u, armed) = match self.mode {
+            Mode::Idle => (0.0, false),
+            Mode::Feedforward | Mode::TwoDof => {
+                let r = self.reference.at(tau);
+                tracking_error = (1..=n)
+                    .map(|i| wrap_pi(x[i] - r.x[i]).abs())
+                    .fold(0.0, f64::max);
+                let mut u = r.u;
+                if self.mode == Mode::TwoDof {
+                    for (j, kj) in r.k.iter().enumerate() {
+                        let mut d = x[j] - r.x[j];
+                        if (1..=n).contains(&j) {
+                            d = wrap_pi(d);
+                        }
+                        u -= kj * d;
+                    }
+                }
+                if tracking_error > lim.max_tracking_error {
+                    self.set(
+                        Mode::SafeStop,
+                        format!(
+                            "tracking error {:.3} rad at {tau:.3} s exceeds {} rad",
+                            tracking_error, lim.max_tracking_error
+                        ),
+                    );
+                    (self.brake(&x), true)
+                } else {
+                    (u.clamp(-lim.u_max, lim.u_max), true)
+                }
+            }
+            Mode::Balance => {
+                let target = self.reference.target().to_vec();
+                let dev = (1..=n)
+                    .map(|i| wrap_pi(x[i] - target[i]).abs())
+                    .fold(0.0, f64::max);
+                if dev > lim.max_balance_angle {
+                    self.set(
+                        Mode::SafeStop,
+                        format!("{:.1} deg from the target in balance", dev.to_degrees()),
+                    );
+                    (self.brake(&x), true)
+                } else {
+                    let mut u = 0.0;
+                    for (j, kj) in self.reference.final_gain().iter().enumerate() {
+                        let mut d = x[j] - target[j];
+                        if (1..=n).contains(&j) {
+                            d = wrap_pi(d);
+                        }
+                        u -= kj * d;
+                    }
+                    (u.clamp(-lim.u_max, lim.u_max), true)
+                }
+            }
+            Mode::SafeStop => {
+                if x[n + 1].abs() < lim.rest_speed {
+                    (0.0, false)
+                } else {
+                    (self.brake(&x), true)
+                }
+            }
+        };
+        Ok(TwoDofOutput {
+            u,
+            armed,
+            mode: self.mode,
+            plan_time: tau,
+            tracking_error,
+        })
+    }
+
+    fn brake(&self, x: &[f64]) -> f64 {
+        let v = x[self.n_links + 1];
+        (-v / self.limits.brake_time).clamp(-self.limits.u_max, self.limits.u_max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pendulum_msgs::{Header, Time};
+
+    /// A 1-link reference (n = 5): x*(t) = [0, −π + π t, 0, π, 0], u*(t) = t², K = 1s.
+    /// The joint states below move θ1 at π rad/s as the reference does.
+    fn reference(interp: Interpolation) -> Reference {
+        let p = 11;
+        let times: Vec<f64> = (0..p).map(|i| i as f64 * 0.1).collect();
+        let mut states = vec![];
+        for &t in &times {
+            states.extend([
+                0.0,
+                -std::f64::consts::PI + std::f64::consts::PI * t,
+                0.0,
+                std::f64::consts::PI,
+                0.0,
+            ]);
+        }
+        let inputs = times.iter().map(|t| t * t).collect();
+        Reference::new(
+            times,
+            states,
+            inputs,
+            vec![1.0; p * 5],
+            vec![2.0; 5],
+            5,
+            interp,
+        )
+        .unwrap()
+    }
+
+    fn js(t: f64, y: f64, th: f64, v: f64) -> JointState {
+        JointState {
+            header: Header {
+                stamp: Time::from_secs_f64(t),
+                frame_id: String::new(),
+            },
+            name: vec!["cart".into(), "theta1".into()],
+            position: vec![y, th],
+            velocity: vec![v, std::f64::consts::PI],
+            effort: vec![],
+        }
+    }
+
+    #[test]
+    fn interpolation_follows_the_scheme() {
+        let lin = reference(Interpolation::Linear);
+        let quad = reference(Interpolation::QuadraticMidpoints);
+        // u* = t² is exact under quadratic interpolation, not under linear.
+        assert!((quad.at(0.25).u - 0.0625).abs() < 1e-12);
+        assert!((lin.at(0.25).u - 0.065).abs() < 1e-12);
+        assert!(
+            (lin.at(0.55).x[1] - (-std::f64::consts::PI + 0.55 * std::f64::consts::PI)).abs()
+                < 1e-12
+        );
+        // Clamped outside [0, T].
+        assert_eq!(lin.at(-1.0).u, 0.0);
+        assert!((lin.at(5.0).u - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_plans_are_rejected() {
+        let ok = || {
+            (
+                vec![0.0, 1.0, 2.0],
+                vec![0.0; 15],
+                vec![0.0; 3],
+                vec![0.0; 15],
+                vec![0.0; 5],
+            )
+        };
+        let (t, s, i, g, f) = ok();
+        assert!(Reference::new(t, s, i, g, f, 5, Interpolation::QuadraticMidpoints).is_ok());
+        let (t, s, i, g, _) = ok();
+        assert!(Reference::new(t, s, i, g, vec![0.0; 4], 5, Interpolation::Linear).is_err());
+        let (_, s, i, g, f) = ok();
+        assert!(Reference::new(vec![0.0, 2.0, 1.0], s, i, g, f, 5, Interpolation::Linear).is_err());
+        let (t, mut s, i, g, f) = ok();
+        s[3] = f64::NAN;
+        assert!(Reference::new(t, s, i, g, f, 5, Interpolation::Linear).is_err());
+        let (t, s, i, g, f) = ok();
+        assert!(Reference::new(
+            t[..2].to_vec(),
+            s[..10].to_vec(),
+            i[..2].to_vec(),
+            g[..10].to_vec(),
+            f,
+            5,
+            Interpolation::QuadraticMidpoints
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn modes_run_idle_track_balance() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        let idle = c.step(&js(10.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
+        assert_eq!((idle.mode, idle.armed, idle.u), (Mode::Idle, false, 0.0));
+        assert!(c.start(false));
+        assert!(!c.start(true), "only from idle");
+        // On the reference: u = u*.
+        let o = c.step(&js(10.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
+        assert_eq!(o.mode, Mode::TwoDof);
+        assert!(o.armed && o.u.abs() < 1e-12);
+        // Off the reference by 0.1 rad at τ = 0.5: u = u* − K (x − x*) = 0.25 − 0.1.
+        let th = -std::f64::consts::PI + 0.5 * std::f64::consts::PI + 0.1;
+        let o = c.step(&js(10.5, 0.0, th, 0.0)).unwrap();
+        assert!((o.plan_time - 0.5).abs() < 1e-9);
+        assert!((o.u - (0.25 - 0.1)).abs() < 1e-9, "{}", o.u);
+        assert!((o.tracking_error - 0.1).abs() < 1e-9);
+        // After T: balance about the target with the final gain.
+        let o = c.step(&js(11.0, 0.0, 0.0, 0.0)).unwrap();
+        assert_eq!(o.mode, Mode::Balance);
+        assert!(c.reason().contains("plan finished"));
+    }
+
+    #[test]
+    fn feedforward_only_ignores_the_error_until_the_bound() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        c.start(true);
+        c.step(&js(0.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
+        let th = -std::f64::consts::PI + 0.5 * std::f64::consts::PI + 0.3;
+        let o = c.step(&js(0.5, 0.0, th, 0.0)).unwrap();
+        assert_eq!(o.mode, Mode::Feedforward);
+        assert!((o.u - 0.25).abs() < 1e-9);
+        let o = c.step(&js(0.6, 0.0, th + 0.7, 0.4)).unwrap();
+        assert_eq!(o.mode, Mode::SafeStop);
+        assert!(c.reason().contains("tracking error"), "{}", c.reason());
+        assert!(o.armed && o.u < 0.0, "brakes the moving cart: {}", o.u);
+    }
+
+    #[test]
+    fn safe_stop_near_the_rail_end_brakes_then_disarms() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        c.start(false);
+        let o = c.step(&js(0.0, 0.46, -std::f64::consts::PI, 1.0)).unwrap();
+        assert_eq!(o.mode, Mode::SafeStop);
+        assert_eq!(o.u, -20.0, "−ẏ / 50 ms");
+        let o = c
+            .step(&js(0.001, 0.46, -std::f64::consts::PI, 0.005))
+            .unwrap();
+        assert!(!o.armed && o.u == 0.0);
+        c.reset();
+        assert_eq!(c.mode(), Mode::Idle);
+    }
+
+    #[test]
+    fn bad_states_change_nothing() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        c.start(false);
+        let mut s = js(0.0, 0.0, 0.0, 0.0);
+        s.velocity[1] = f64::NAN;
+        assert!(c.step(&s).is_err());
+        assert_eq!(c.mode(), Mode::TwoDof);
+    }
+}
