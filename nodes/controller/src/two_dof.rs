@@ -81,7 +81,7 @@ impl Reference {
         let p = times.len();
         let n = state_dim;
         let bad = |m: String| Err(TwoDofError::BadPlan(m));
-        if p < 2 || n < 5 || (n - 3) % 2 != 0 {
+        if p < 2 || n < 5 || !(n - 3).is_multiple_of(2) {
             return bad(format!("{p} points of state dimension {n}"));
         }
         if states.len() != p * n || inputs.len() != p || gains.len() != p * n {
@@ -112,7 +112,7 @@ impl Reference {
         if times[0].abs() > 1e-12 || times.windows(2).any(|w| w[1] <= w[0]) {
             return bad("times must start at 0 and increase".into());
         }
-        if interpolation == Interpolation::QuadraticMidpoints && p % 2 == 0 {
+        if interpolation == Interpolation::QuadraticMidpoints && p.is_multiple_of(2) {
             return bad(format!(
                 "{p} points: Hermite–Simpson plans have 2N+1 (with midpoints)"
             ));
