@@ -24,7 +24,7 @@ pub const USAGE: &str = "\
       loop latency, estimator error; --ns defaults to the namespace found in the file;
       --check-balance fails (exit 1) unless |y| < M (0.05 m) and every |theta_i| < D (1 deg)
       after S s and no recorded topic has a sequence gap
-  pendulum bag plot FILE.mcap OUT.png [--ns NS]
+  pendulum bag plot FILE.mcap OUT.png|OUT.svg [--ns NS]
       cart position, link angles (true solid, estimate dashed) and control u against time";
 
 /// Runs `pendulum bag <args>`.
@@ -208,8 +208,16 @@ fn plot_cmd(args: &[String]) -> Result<(), CliError> {
     a.finish()?;
     let bag = load(&pos[0])?;
     let fig = plot::figure(&bag, ns.as_deref())?;
-    fig.save_png(Path::new(&pos[1]))
-        .with_context(|| format!("writing {}", pos[1]))?;
+    let out = Path::new(&pos[1]);
+    if out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+    {
+        fig.save_svg(out)
+    } else {
+        fig.save_png(out)
+    }
+    .with_context(|| format!("writing {}", pos[1]))?;
     println!("wrote {}", pos[1]);
     Ok(())
 }

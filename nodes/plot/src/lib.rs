@@ -52,6 +52,7 @@
 
 mod font;
 mod raster;
+mod svg;
 mod ticks;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,139 @@
+//! `pendulum transitions`: plans all transitions between the rig's 2^N equilibria
+//! (56 for the triple) and prints a table (from, to, status, T, max |u|, solve time),
+//! with a progress line on stderr.
+
+use std::io::Write as _;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use pendulum_model::{Equilibrium, Rig};
+use pendulum_planner::plan::make_plan;
+use pendulum_planner::tvlqr::LqWeights;
+use pendulum_planner::verify::VerifyOptions;
+use pendulum_ros::args::Args;
+use serde::Serialize;
+
+use crate::CliError;
+
+/// Usage of `pendulum transitions`.
+pub const USAGE: &str = "\
+  pendulum transitions --rig FILE [plan options, see `pendulum plan`] [--json OUT]
+      plan every transition between the rig's equilibria and print a table";
+
+#[derive(Serialize)]
+struct Row {
+    from: String,
+    to: String,
+    status: String,
+    converged: bool,
+    verified: bool,
+    duration: f64,
+    max_abs_input: f64,
+    input_energy: f64,
+    iterations: usize,
+    resim_error_window: f64,
+    seconds: f64,
+}
+
+/// Runs `pendulum transitions`.
+pub fn run(args: &[String]) -> Result<(), CliError> {
+    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
+    let rig_path: String = a.required("rig")?;
+    let json = a.opt("json");
+    let text =
+        std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
+    let rig = Rig::from_yaml_str(&text).with_context(|| rig_path.clone())?;
+    let n = rig.links.len();
+    let eqs = Equilibrium::all(n);
+    let template = crate::plan::request(&mut a, &rig, "up", "up")?;
+    a.finish()?;
+    let weights = LqWeights::default_for(n);
+    let pairs: Vec<(String, String)> = eqs
+        .iter()
+        .flat_map(|f| {
+            eqs.iter()
+                .filter(move |t| *t != f)
+                .map(move |t| (f.to_string(), t.to_string()))
+        })
+        .collect();
+    let total = pairs.len();
+    let mut rows = Vec::new();
+    let t_all = Instant::now();
+    println!(
+        "{:<16} {:<16} {:<12} {:>8} {:>8} {:>9} {:>10} {:>8}",
+        "from", "to", "status", "T [s]", "max|u|", "int u^2", "resim err", "time [s]"
+    );
+    for (i, (f, t)) in pairs.iter().enumerate() {
+        eprint!("\r[{:>2}/{total}] {f} -> {t} ...                ", i + 1);
+        let _ = std::io::stderr().flush();
+        let mut req = template.clone();
+        req.from = f.clone();
+        req.to = t.clone();
+        let t0 = Instant::now();
+        let row = match make_plan(&text, &rig, &req, &VerifyOptions::default(), &weights) {
+            Ok(p) => Row {
+                from: f.clone(),
+                to: t.clone(),
+                status: p.status.to_string(),
+                converged: p.status.converged(),
+                verified: p.verification.as_ref().is_some_and(|v| v.accurate),
+                duration: p.duration,
+                max_abs_input: p.max_abs_input,
+                input_energy: p.input_energy,
+                iterations: p.total_iterations,
+                resim_error_window: p
+                    .verification
+                    .as_ref()
+                    .map_or(f64::NAN, |v| v.max_error_in_window),
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+            Err(e) => Row {
+                from: f.clone(),
+                to: t.clone(),
+                status: format!("error: {e}"),
+                converged: false,
+                verified: false,
+                duration: f64::NAN,
+                max_abs_input: f64::NAN,
+                input_energy: f64::NAN,
+                iterations: 0,
+                resim_error_window: f64::NAN,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+        };
+        let status: String = if row.converged {
+            if row.verified {
+                "converged"
+            } else {
+                "conv/INACC"
+            }
+            .into()
+        } else {
+            row.status.chars().take(12).collect()
+        };
+        eprint!("\r");
+        println!(
+            "{:<16} {:<16} {:<12} {:>8.4} {:>8.2} {:>9.2} {:>10.2e} {:>8.1}",
+            row.from,
+            row.to,
+            status,
+            row.duration,
+            row.max_abs_input,
+            row.input_energy,
+            row.resim_error_window,
+            row.seconds
+        );
+        rows.push(row);
+    }
+    let conv = rows.iter().filter(|r| r.converged).count();
+    let ver = rows.iter().filter(|r| r.verified).count();
+    println!(
+        "{conv}/{total} converged, {ver} verified by re-simulation; total {:.1} s",
+        t_all.elapsed().as_secs_f64()
+    );
+    if let Some(path) = json {
+        std::fs::write(&path, serde_json::to_string_pretty(&rows).context("json")?)
+            .with_context(|| format!("cannot write {path}"))?;
+    }
+    Ok(())
+}
