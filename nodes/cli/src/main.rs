@@ -18,8 +18,6 @@ use std::process::ExitCode;
 
 mod bag;
 mod linearize;
-mod plan;
-mod transitions;
 
 /// A failed command: wrong usage (exit 2, usage printed) or a failure (exit 1).
 #[derive(Debug)]
@@ -71,8 +69,6 @@ type Command = (
 const COMMANDS: &[Command] = &[
     ("bag", bag::USAGE, bag::run),
     ("linearize", linearize::USAGE, linearize::run),
-    ("plan", plan::USAGE, plan::run),
-    ("transitions", transitions::USAGE, transitions::run),
 ];
 
 fn usage() -> String {
