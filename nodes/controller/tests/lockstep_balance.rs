@@ -3,13 +3,14 @@
 //! same libraries the DDS nodes run.
 
 use pendulum_controller::{command, LqBalance, LqConfig, SampleIndex};
-use pendulum_estimator::{Estimator, EstimatorConfig};
+use pendulum_estimator::{Estimator, EstimatorConfig, FilterKind};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::Time;
 use pendulum_sim::{SimConfig, Simulator};
 
 struct Run {
+    rms_u_after_5s: f64,
     max_y_after_5s: f64,
     max_theta_deg_after_5s: [f64; 3],
     final_state: Vec<f64>,
@@ -18,6 +19,10 @@ struct Run {
 }
 
 fn run(theta1_deg: f64, noise: f64, mass_scale: f64) -> Run {
+    run_with(theta1_deg, noise, mass_scale, FilterKind::Kinematic)
+}
+
+fn run_with(theta1_deg: f64, noise: f64, mass_scale: f64, filter: FilterKind) -> Run {
     let rig = Rig::from_yaml_str(pendulum_model::rig::builtin::TRIPLE_TABLE2).unwrap();
     // The plant may differ from the model the controller is designed on.
     let mut plant = rig.clone();
@@ -30,11 +35,17 @@ fn run(theta1_deg: f64, noise: f64, mass_scale: f64) -> Run {
         ..SimConfig::default()
     };
     let mut sim = Simulator::new(&plant, cfg, &x0).unwrap();
-    let mut est = Estimator::new(&rig, map.clone(), &EstimatorConfig::default()).unwrap();
+    let ecfg = EstimatorConfig {
+        filter,
+        ..EstimatorConfig::default()
+    };
+    let mut est = Estimator::new(&rig, map.clone(), &ecfg).unwrap();
     let mut ctrl = LqBalance::new(&rig, LqConfig::upright(3)).unwrap();
     let mut index = SampleIndex::new(16);
     let mut cmds = vec![];
+    let mut u_after_5s = (0.0f64, 0usize);
     let mut r = Run {
+        rms_u_after_5s: 0.0,
         max_y_after_5s: 0.0,
         max_theta_deg_after_5s: [0.0; 3],
         final_state: vec![],
@@ -51,7 +62,10 @@ fn run(theta1_deg: f64, noise: f64, mass_scale: f64) -> Run {
         r.max_u = r.max_u.max(u.u.abs());
         let answers = index.lookup(js.header.stamp).unwrap();
         cmds = vec![command(&map, u, k + 1, answers, &js.header)];
+        est.command(&cmds[0]);
         if t >= 5.0 {
+            u_after_5s.0 += u.u * u.u;
+            u_after_5s.1 += 1;
             let p = &out.true_state.position;
             r.max_y_after_5s = r.max_y_after_5s.max(p[0].abs());
             for i in 0..3 {
@@ -60,6 +74,7 @@ fn run(theta1_deg: f64, noise: f64, mass_scale: f64) -> Run {
             }
         }
     }
+    r.rms_u_after_5s = (u_after_5s.0 / u_after_5s.1.max(1) as f64).sqrt();
     r.final_state = sim.state().to_vec();
     r.late = sim.stats().late_commands;
     r
@@ -113,4 +128,28 @@ fn a_larger_start_falls_and_disarms_instead_of_hitting_the_end_stops() {
     }
     assert!(ctrl.fault().is_some());
     assert_eq!(sim.applied_acceleration(), 0.0);
+}
+
+// Measured: rms u after 5 s 3.4 m/s² (kinematic) and 3.3 m/s² (EKF); with the true state fed
+// back it is 0.00. The dither is the quantisation of the positions (0.63 mrad per count),
+// which at rest is a slowly varying error no filter removes, fed back through K (|K| ≈ 700
+// on θ3); the EKF's better rates do not change it.
+#[test]
+fn the_model_based_estimator_balances_too() {
+    let kin = run_with(5.0, 0.0, 1.0, FilterKind::Kinematic);
+    let ekf = run_with(5.0, 0.0, 1.0, FilterKind::Ekf);
+    let ekf_off = run_with(5.0, 1.0, 1.05, FilterKind::Ekf);
+    for (name, r) in [
+        ("kinematic", &kin),
+        ("ekf", &ekf),
+        ("ekf, noise 1, m3 +5 %", &ekf_off),
+    ] {
+        eprintln!(
+            "{name}: rms u after 5 s {:.2} m/s², max |y| {:.4} m, max |theta| {:?} deg",
+            r.rms_u_after_5s, r.max_y_after_5s, r.max_theta_deg_after_5s
+        );
+    }
+    assert!(ekf.max_theta_deg_after_5s.iter().all(|&a| a < 1.0));
+    assert!(ekf_off.max_theta_deg_after_5s.iter().all(|&a| a < 1.0));
+    assert!(ekf_off.max_y_after_5s < 0.05);
 }

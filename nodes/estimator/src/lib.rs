@@ -29,15 +29,22 @@
 //! | topic | type | direction | rate | QoS |
 //! |---|---|---|---|---|
 //! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub | 1–2 kHz | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | sub (the applied acceleration, for the EKF) | one per sample | same |
 //! | `/<ns>/joint_states` | `sensor_msgs/msg/JointState` | pub | one per sample | same |
 //! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | 1 Hz | reliable, volatile, keep-last 10 |
 //!
 //! The JointState's header is the sample's (same stamp, `frame_id`), names `cart`, `theta1`, …
 
+use std::collections::VecDeque;
+
 use nalgebra::{Matrix3, RowVector3, Vector3};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
-use pendulum_msgs::{JointState, RcpSample};
+use pendulum_msgs::{JointState, RcpCommand, RcpSample};
+
+pub mod ekf;
+
+pub use ekf::{Ekf, EkfConfig};
 
 /// Errors of setting up the estimator.
 #[derive(Debug, thiserror::Error)]
@@ -50,13 +57,43 @@ pub enum EstimatorError {
     Config(String),
 }
 
+/// Which filter turns positions into rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterKind {
+    /// One third-order kinematic observer per joint (no model).
+    Kinematic,
+    /// The extended Kalman filter on the rig's model, driven by the applied acceleration
+    /// (module [`ekf`]).
+    Ekf,
+}
+
+impl std::str::FromStr for FilterKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kinematic" => Ok(FilterKind::Kinematic),
+            "ekf" => Ok(FilterKind::Ekf),
+            _ => Err(format!("filter {s:?}: expected kinematic or ekf")),
+        }
+    }
+}
+
 /// Estimator settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorConfig {
     /// Nominal sample rate of the unit [Hz].
     pub rate_hz: f64,
-    /// Observer bandwidth [Hz]: the triple pole of the error dynamics is at 2π·bandwidth.
+    /// Kinematic observer bandwidth [Hz]: the triple pole of the error dynamics is at
+    /// 2π·bandwidth.
     pub bandwidth_hz: f64,
+    /// The filter.
+    pub filter: FilterKind,
+    /// EKF: std of the cart acceleration error [m/s²].
+    pub ekf_accel_noise: f64,
+    /// EKF: std of unmodelled joint accelerations [rad/s²]. Smaller trusts the model more:
+    /// on the exact model 0.5 / 1 / 2 / 5 / 20 rad/s² give θ rate errors of 0.017 / 0.029 /
+    /// 0.048 / 0.092 / 0.23 rad/s in `tests/rates.rs`.
+    pub ekf_joint_accel_noise: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -64,6 +101,9 @@ impl Default for EstimatorConfig {
         EstimatorConfig {
             rate_hz: 1000.0,
             bandwidth_hz: 30.0,
+            filter: FilterKind::Kinematic,
+            ekf_accel_noise: 2.0,
+            ekf_joint_accel_noise: 1.0,
         }
     }
 }
@@ -139,12 +179,23 @@ pub struct Estimator {
     unwrapped: Vec<i64>,
     last_unit_time_us: Option<u64>,
     observers: Vec<KinematicObserver>,
+    ekf: Option<Ekf>,
+    /// Recent commands: (sequence, applied acceleration [m/s²]).
+    commands: VecDeque<(u32, f64)>,
+    /// `last_command_sequence` of the previous sample: the command that acted since then.
+    acting_command: u32,
+    last_u: f64,
     names: Vec<String>,
     /// Samples whose unit time did not advance by a whole number of periods ≥ 1.
     pub irregular_samples: u64,
     /// Sample periods bridged by prediction (missing samples).
     pub bridged_periods: u64,
+    /// Samples whose applied command had not been seen (the previous acceleration was used).
+    pub unknown_commands: u64,
 }
+
+/// How many recent commands the estimator remembers.
+const COMMAND_HISTORY: usize = 64;
 
 impl Estimator {
     /// An estimator for `rig` with channel map `map`.
@@ -173,6 +224,17 @@ impl Estimator {
         let omega = std::f64::consts::TAU * cfg.bandwidth_hz;
         let mut names = vec!["cart".to_string()];
         names.extend((1..=n).map(|i| format!("theta{i}")));
+        let ekf = match cfg.filter {
+            FilterKind::Kinematic => None,
+            FilterKind::Ekf => Some(Ekf::new(
+                rig,
+                EkfConfig {
+                    accel_noise: cfg.ekf_accel_noise,
+                    joint_accel_noise: cfg.ekf_joint_accel_noise,
+                    ..EkfConfig::new(ts)
+                },
+            )?),
+        };
         Ok(Estimator {
             counts_per_metre: rig.sensors.cart_counts_per_metre,
             counts_per_rev: rig
@@ -186,9 +248,14 @@ impl Estimator {
             unwrapped: vec![0; n + 1],
             last_unit_time_us: None,
             observers: (0..=n).map(|_| KinematicObserver::new(ts, omega)).collect(),
+            ekf,
+            commands: VecDeque::with_capacity(COMMAND_HISTORY),
+            acting_command: 0,
+            last_u: 0.0,
             names,
             irregular_samples: 0,
             bridged_periods: 0,
+            unknown_commands: 0,
             map,
         })
     }
@@ -216,6 +283,40 @@ impl Estimator {
             );
         }
         p
+    }
+
+    /// Records a command sent to the unit, so that the model-based filter knows the
+    /// acceleration it applies (ideal drive: the channel map's DAC channel, 0 when disarmed).
+    pub fn command(&mut self, cmd: &RcpCommand) {
+        let u = if cmd.flags & RcpCommand::FLAG_ARM != 0 {
+            self.map.volts_to_accel(cmd.dac[self.map.accel_dac])
+        } else {
+            0.0
+        };
+        if self.commands.len() == COMMAND_HISTORY {
+            self.commands.pop_front();
+        }
+        self.commands
+            .push_back((cmd.sequence, if u.is_finite() { u } else { 0.0 }));
+    }
+
+    /// The acceleration that acted since the previous sample: the command that sample
+    /// reported applied (the last one known if it has not been seen).
+    fn acting_acceleration(&mut self) -> f64 {
+        if self.acting_command == 0 {
+            return 0.0;
+        }
+        if let Some(&(_, u)) = self
+            .commands
+            .iter()
+            .rev()
+            .find(|(q, _)| *q == self.acting_command)
+        {
+            self.last_u = u;
+        } else {
+            self.unknown_commands += 1;
+        }
+        self.last_u
     }
 
     /// One sample in, one joint state out (header copied from the sample).
@@ -251,13 +352,28 @@ impl Estimator {
         };
         self.last_unit_time_us = Some(sample.unit_time_us);
         let z = self.positions();
-        let mut position = Vec::with_capacity(z.len());
-        let mut velocity = Vec::with_capacity(z.len());
-        for (obs, &zi) in self.observers.iter_mut().zip(&z) {
-            let (p, v) = obs.update(zi, steps);
-            position.push(p);
-            velocity.push(v);
-        }
+        let u = self.acting_acceleration();
+        self.acting_command = sample.last_command_sequence;
+        let (position, velocity) = match &mut self.ekf {
+            Some(ekf) => {
+                let est = ekf.update(&z, u, steps);
+                let k = z.len();
+                (
+                    est.rows(0, k).iter().copied().collect(),
+                    est.rows(k, k).iter().copied().collect(),
+                )
+            }
+            None => {
+                let mut position = Vec::with_capacity(z.len());
+                let mut velocity = Vec::with_capacity(z.len());
+                for (obs, &zi) in self.observers.iter_mut().zip(&z) {
+                    let (p, v) = obs.update(zi, steps);
+                    position.push(p);
+                    velocity.push(v);
+                }
+                (position, velocity)
+            }
+        };
         JointState {
             header: sample.header.clone(),
             name: self.names.clone(),

@@ -6,7 +6,9 @@ use anyhow::Context as _;
 use pendulum_estimator::{Estimator, EstimatorConfig};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
-use pendulum_msgs::{DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpSample};
+use pendulum_msgs::{
+    DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpCommand, RcpSample,
+};
 use pendulum_ros::args::Args;
 use pendulum_ros::mio1::{Events, Interest, Poll, Token};
 use pendulum_ros::shutdown::Shutdown;
@@ -36,9 +38,13 @@ fn run() -> anyhow::Result<()> {
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
     let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let d = EstimatorConfig::default();
     let cfg = EstimatorConfig {
-        rate_hz: args.get("rate", 1000.0)?,
-        bandwidth_hz: args.get("bandwidth", 30.0)?,
+        rate_hz: args.get("rate", d.rate_hz)?,
+        bandwidth_hz: args.get("bandwidth", d.bandwidth_hz)?,
+        filter: args.get("filter", d.filter)?,
+        ekf_accel_noise: args.get("ekf-accel-noise", d.ekf_accel_noise)?,
+        ekf_joint_accel_noise: args.get("ekf-joint-noise", d.ekf_joint_accel_noise)?,
     };
     args.finish()?;
 
@@ -59,20 +65,24 @@ fn run() -> anyhow::Result<()> {
     let mut node = RosNode::new(&topics.node("estimator"), &env)?;
     let stream = qos::stream();
     let mut sample_sub = node.subscription::<RcpSample>(&topics.sample(), &stream)?;
+    // The commands, for the acceleration the model-based filter is driven by.
+    let mut command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
     let state_pub = node.publisher::<JointState>(&topics.joint_states(), &stream)?;
     let diag_pub =
         node.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, &qos::default_profile())?;
     eprintln!(
-        "pendulum-estimator: {} -> {} ({} Hz, observer {} Hz)",
+        "pendulum-estimator: {} -> {} ({} Hz, {:?} filter)",
         topics.sample(),
         topics.joint_states(),
         cfg.rate_hz,
-        cfg.bandwidth_hz
+        cfg.filter
     );
 
     let mut poll = Poll::new()?;
     poll.registry()
         .register(&mut sample_sub, Token(0), Interest::READABLE)?;
+    poll.registry()
+        .register(&mut command_sub, Token(1), Interest::READABLE)?;
     let mut events = Events::with_capacity(8);
     let (mut samples, mut bad, mut gaps) = (0u64, 0u64, 0u64);
     let mut last_seq: Option<u32> = None;
@@ -83,6 +93,9 @@ fn run() -> anyhow::Result<()> {
                 continue;
             }
             return Err(e.into());
+        }
+        while let Ok(Some((c, _))) = command_sub.take() {
+            est.command(&c);
         }
         loop {
             let sample = match sample_sub.take() {
@@ -98,6 +111,10 @@ fn run() -> anyhow::Result<()> {
                 gaps += sample.sequence.wrapping_sub(l).saturating_sub(1) as u64;
             }
             last_seq = Some(sample.sequence);
+            // A command published just before this sample may be waiting.
+            while let Ok(Some((c, _))) = command_sub.take() {
+                est.command(&c);
+            }
             let js = est.step(&sample);
             let stamp = js.header.clone();
             state_pub
@@ -122,6 +139,7 @@ fn run() -> anyhow::Result<()> {
                             KeyValue::new("undecodable_samples", bad),
                             KeyValue::new("bridged_periods", est.bridged_periods),
                             KeyValue::new("irregular_samples", est.irregular_samples),
+                            KeyValue::new("unknown_commands", est.unknown_commands),
                         ],
                     }],
                 };

@@ -2,7 +2,7 @@
 //! (quantised counts in `RcpSample`s), with the pendulum hanging and the cart driven by a
 //! chirp-like acceleration so that every joint moves (tens of degrees, several rad/s).
 
-use pendulum_estimator::{Estimator, EstimatorConfig};
+use pendulum_estimator::{Estimator, EstimatorConfig, FilterKind};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{RcpCommand, Time};
@@ -27,6 +27,10 @@ fn accel_command(seq: u32, answers: u32, u: f64) -> RcpCommand {
 /// Runs 6 s and returns (rms position error, rms rate error, max |rate|) per joint, after the
 /// first second (observer start-up).
 fn run(noise_counts: f64, bandwidth_hz: f64) -> Vec<(f64, f64, f64)> {
+    run_with(noise_counts, bandwidth_hz, FilterKind::Kinematic)
+}
+
+fn run_with(noise_counts: f64, bandwidth_hz: f64, filter: FilterKind) -> Vec<(f64, f64, f64)> {
     let rig = rig();
     let mut x0 = vec![0.0; 9];
     x0[1] = -std::f64::consts::PI; // hanging
@@ -40,6 +44,7 @@ fn run(noise_counts: f64, bandwidth_hz: f64) -> Vec<(f64, f64, f64)> {
         ChannelMap::default(),
         &EstimatorConfig {
             bandwidth_hz,
+            filter,
             ..EstimatorConfig::default()
         },
     )
@@ -65,6 +70,7 @@ fn run(noise_counts: f64, bandwidth_hz: f64) -> Vec<(f64, f64, f64)> {
         let f = 2.0 + 0.5 * t;
         let u = 4.0 * (std::f64::consts::TAU * f * t).sin();
         cmds = vec![accel_command(k + 1, out.sample.sequence, u)];
+        est.command(&cmds[0]);
     }
     sums.iter()
         .map(|&(p, v, m)| ((p / count).sqrt(), (v / count).sqrt(), m))
@@ -106,5 +112,28 @@ fn noise_raises_the_error_gracefully() {
             "theta{j}: rms rate error {} with 2-count noise",
             noisy[j].1
         );
+    }
+}
+
+#[test]
+fn the_model_based_filter_beats_the_kinematic_observers() {
+    let kin = run_with(0.0, 30.0, FilterKind::Kinematic);
+    let ekf = run_with(0.0, 30.0, FilterKind::Ekf);
+    for j in 0..4 {
+        eprintln!(
+            "joint {j}: rms rate error kinematic {:.2e}, ekf {:.2e}; position {:.2e} / {:.2e}",
+            kin[j].1, ekf[j].1, kin[j].0, ekf[j].0
+        );
+    }
+    // Measured: 0.029 rad/s on each link (kinematic 0.080 / 0.149 / 0.120), cart 0.007 m/s
+    // (0.015); the model is exact here (plant = model), see the balance tests for mismatch.
+    for j in 1..4 {
+        assert!(
+            ekf[j].1 < 0.5 * kin[j].1,
+            "joint {j}: {} vs {}",
+            ekf[j].1,
+            kin[j].1
+        );
+        assert!(ekf[j].1 < 0.045, "joint {j}: {}", ekf[j].1);
     }
 }
