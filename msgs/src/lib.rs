@@ -259,11 +259,69 @@ impl RosMessage for RcpCommand {
     const DEF: &'static MsgDef = &RCP_COMMAND_DEF;
 }
 
+/// `pendulum_msgs/msg/Plan` (see `msg/Plan.msg`).
+pub static PLAN_DEF: MsgDef = MsgDef {
+    package: "pendulum_msgs",
+    name: "Plan",
+    text: include_str!("../msg/Plan.msg"),
+    deps: &[&std_types::HEADER_DEF],
+};
+
+/// A planned equilibrium transition: feedforward trajectory and time-varying LQ gains.
+///
+/// Field for field `msg/Plan.msg`; units and layouts there.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Stamp: when the plan was made or loaded; `frame_id`: the rig name.
+    pub header: Header,
+    /// Rig file `name`.
+    pub rig_name: String,
+    /// FNV-1a 64 (hex) of the rig file text.
+    pub rig_hash: String,
+    /// Start equilibrium, e.g. `down-down-down`.
+    pub from_equilibrium: String,
+    /// Target equilibrium, e.g. `up-up-up`.
+    pub to_equilibrium: String,
+    /// `hermite-simpson` or `trapezoidal`.
+    pub scheme: String,
+    /// R of ∫(1 + R u²) dt.
+    pub input_weight: f64,
+    /// Collocation intervals.
+    pub intervals: u32,
+    /// Solver status.
+    pub status: String,
+    /// Converged, verified by re-simulation, P(t) positive definite.
+    pub usable: bool,
+    /// T [s].
+    pub duration: f64,
+    /// n = 2N+3.
+    pub state_dim: u32,
+    /// 1.
+    pub input_dim: u32,
+    /// Plan points [s] (P).
+    pub times: Vec<f64>,
+    /// P × state_dim, row-major.
+    pub states: Vec<f64>,
+    /// P × input_dim [m/s^2].
+    pub inputs: Vec<f64>,
+    /// P × input_dim × state_dim, row-major.
+    pub gains: Vec<f64>,
+    /// input_dim × state_dim LQR gain at the target.
+    pub final_gain: Vec<f64>,
+    /// The planner request (JSON).
+    pub problem_json: String,
+}
+
+impl RosMessage for Plan {
+    const DEF: &'static MsgDef = &PLAN_DEF;
+}
+
 /// Every message type of this crate's package and the standard ones the nodes use.
-pub fn all_defs() -> [&'static MsgDef; 9] {
+pub fn all_defs() -> [&'static MsgDef; 10] {
     [
         &RCP_SAMPLE_DEF,
         &RCP_COMMAND_DEF,
+        &PLAN_DEF,
         &std_types::TIME_DEF,
         &std_types::HEADER_DEF,
         &std_types::JOINT_STATE_DEF,

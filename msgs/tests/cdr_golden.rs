@@ -45,6 +45,10 @@ fn rcp_command() {
     check(samples::rcp_command());
 }
 #[test]
+fn plan() {
+    check(samples::plan());
+}
+#[test]
 fn joint_state() {
     check(samples::joint_state());
 }

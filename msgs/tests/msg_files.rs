@@ -384,6 +384,7 @@ fn check<T: RosMessage>(value: &T) {
 fn every_struct_matches_its_msg_definition() {
     check(&samples::rcp_sample());
     check(&samples::rcp_command());
+    check(&samples::plan());
     check(&samples::joint_state());
     check(&samples::clock());
     check(&samples::diagnostic_array());

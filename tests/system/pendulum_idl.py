@@ -50,6 +50,29 @@ class RcpCommand(idl.IdlStruct, typename="pendulum_msgs::msg::dds_::RcpCommand_"
 
 
 @dataclass
+class Plan(idl.IdlStruct, typename="pendulum_msgs::msg::dds_::Plan_"):
+    header: Header
+    rig_name: str
+    rig_hash: str
+    from_equilibrium: str
+    to_equilibrium: str
+    scheme: str
+    input_weight: t.float64
+    intervals: t.uint32
+    status: str
+    usable: bool
+    duration: t.float64
+    state_dim: t.uint32
+    input_dim: t.uint32
+    times: t.sequence[t.float64]
+    states: t.sequence[t.float64]
+    inputs: t.sequence[t.float64]
+    gains: t.sequence[t.float64]
+    final_gain: t.sequence[t.float64]
+    problem_json: str
+
+
+@dataclass
 class JointState(idl.IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
     header: Header
     name: t.sequence[str]

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / "tests" / "system"))
 
 from pendulum_idl import (  # noqa: E402
-    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, RcpCommand,
+    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Plan, RcpCommand,
     RcpSample, Time,
 )
 
@@ -31,6 +31,11 @@ def samples():
     yield "RcpCommand", RcpCommand(
         header, 7, 42, 1, [0.5, -0.25, 0.0, 1.0, -1.0, 0.125, 0.75], [-0.5, 0.0625],
         [1.5, -10.0, 10.0, 0.0], 0x3C, [40000.0, 0.0, 1000.5, 1.0])
+    yield "Plan", Plan(
+        header, "triple-table2", "0123456789abcdef", "down-down-down", "up-up-up",
+        "hermite-simpson", 0.1, 1, "converged", True, 2.5, 2, 1, [0.0, 1.25, 2.5],
+        [0.0, -3.0, 0.1, -1.5, 0.0, 0.0], [1.0, -2.5, 0.0], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        [7.0, -8.0], '{"from":"down-down-down"}')
     yield "JointState", JointState(
         header, ["cart", "theta1", "theta2", "theta3"], [0.01, -3.25, 0.5, -0.25],
         [0.1, 2.0, -1.0, 0.0], [1.0])

@@ -81,3 +81,27 @@ pub fn diagnostic_array() -> DiagnosticArray {
         }],
     }
 }
+
+pub fn plan() -> Plan {
+    Plan {
+        header: header(),
+        rig_name: "triple-table2".into(),
+        rig_hash: "0123456789abcdef".into(),
+        from_equilibrium: "down-down-down".into(),
+        to_equilibrium: "up-up-up".into(),
+        scheme: "hermite-simpson".into(),
+        input_weight: 0.1,
+        intervals: 1,
+        status: "converged".into(),
+        usable: true,
+        duration: 2.5,
+        state_dim: 2,
+        input_dim: 1,
+        times: vec![0.0, 1.25, 2.5],
+        states: vec![0.0, -3.0, 0.1, -1.5, 0.0, 0.0],
+        inputs: vec![1.0, -2.5, 0.0],
+        gains: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        final_gain: vec![7.0, -8.0],
+        problem_json: "{\"from\":\"down-down-down\"}".into(),
+    }
+}

@@ -18,6 +18,8 @@ use std::process::ExitCode;
 
 mod bag;
 mod linearize;
+mod plan;
+mod transitions;
 
 /// A failed command: wrong usage (exit 2, usage printed) or a failure (exit 1).
 #[derive(Debug)]
@@ -69,6 +71,8 @@ type Command = (
 const COMMANDS: &[Command] = &[
     ("bag", bag::USAGE, bag::run),
     ("linearize", linearize::USAGE, linearize::run),
+    ("plan", plan::USAGE, plan::run),
+    ("transitions", transitions::USAGE, transitions::run),
 ];
 
 fn usage() -> String {

@@ -31,6 +31,7 @@ use std::str::FromStr;
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::ad::{Dual2, Scalar};
 use crate::rig::{LinkParams, Rig, MAX_LINKS};
 
 /// Errors of the model.
@@ -276,8 +277,23 @@ pub struct CartPendulum {
     c: [f64; MAX_LINKS],
 }
 
-type Mat = [[f64; MAX_LINKS]; MAX_LINKS];
-type Vect = [f64; MAX_LINKS];
+/// Most local variables of [`AccelDerivatives`]: 2·[`MAX_LINKS`] + 1.
+pub const LOCAL_VARS: usize = 2 * MAX_LINKS + 1;
+
+/// θ̈ and its exact first and second derivatives at one point, from
+/// [`CartPendulum::accel_derivatives`]. Local variables `w = [θ_1..θ_N, θ̇_1..θ̇_N, u]`
+/// (the first 2N+1 of [`LOCAL_VARS`] slots; the rest are zero).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelDerivatives {
+    /// Number of links N.
+    pub n: usize,
+    /// θ̈_i [rad/s^2], i < N.
+    pub accel: [f64; MAX_LINKS],
+    /// `grad[i][a] = ∂θ̈_i/∂w_a`.
+    pub grad: [[f64; LOCAL_VARS]; MAX_LINKS],
+    /// `hess[i][a][b] = ∂²θ̈_i/∂w_a∂w_b` (symmetric in a, b).
+    pub hess: [[[f64; LOCAL_VARS]; LOCAL_VARS]; MAX_LINKS],
+}
 
 impl CartPendulum {
     /// Builds the model of a (validated) rig.
@@ -385,9 +401,14 @@ impl CartPendulum {
     }
 
     /// Absolute angles, their sines/cosines and absolute rates.
-    fn absolute(&self, theta: &[f64], theta_dot: &[f64]) -> (Vect, Vect, Vect) {
-        let (mut s, mut co, mut pd) = ([0.0; MAX_LINKS], [0.0; MAX_LINKS], [0.0; MAX_LINKS]);
-        let (mut phi, mut phid) = (0.0, 0.0);
+    fn absolute<S: Scalar>(
+        &self,
+        theta: &[S],
+        theta_dot: &[S],
+    ) -> ([S; MAX_LINKS], [S; MAX_LINKS], [S; MAX_LINKS]) {
+        let z = S::cst(0.0);
+        let (mut s, mut co, mut pd) = ([z; MAX_LINKS], [z; MAX_LINKS], [z; MAX_LINKS]);
+        let (mut phi, mut phid) = (z, z);
         for i in 0..self.n {
             phi += theta[i];
             phid += theta_dot[i];
@@ -399,20 +420,29 @@ impl CartPendulum {
     }
 
     /// Relative-coordinate mass matrix M_θ = Sᵀ M(φ) S from sin/cos φ.
-    fn mass_theta(&self, s: &Vect, co: &Vect) -> Mat {
+    fn mass_theta<S: Scalar>(
+        &self,
+        s: &[S; MAX_LINKS],
+        co: &[S; MAX_LINKS],
+    ) -> [[S; MAX_LINKS]; MAX_LINKS] {
         let n = self.n;
+        let z = S::cst(0.0);
         // r[j][k] = Σ_{l≥k} M_jl ; M_jl = a_jl cos(φ_j − φ_l)
-        let mut r = [[0.0; MAX_LINKS]; MAX_LINKS];
+        let mut r = [[z; MAX_LINKS]; MAX_LINKS];
         for j in 0..n {
-            let mut acc = 0.0;
+            let mut acc = z;
             for l in (0..n).rev() {
-                acc += self.a[j][l] * (co[j] * co[l] + s[j] * s[l]);
+                if l == j {
+                    acc += S::cst(self.a[j][l]);
+                } else {
+                    acc += (co[j] * co[l] + s[j] * s[l]) * self.a[j][l];
+                }
                 r[j][l] = acc;
             }
         }
-        let mut m = [[0.0; MAX_LINKS]; MAX_LINKS];
+        let mut m = [[z; MAX_LINKS]; MAX_LINKS];
         for k in 0..n {
-            let mut acc = 0.0;
+            let mut acc = z;
             for i in (0..n).rev() {
                 acc += r[i][k];
                 m[i][k] = acc;
@@ -421,37 +451,152 @@ impl CartPendulum {
         m
     }
 
-    /// Core of the dynamics; slices must have length N (checked by callers).
-    /// Returns false if the mass matrix is not numerically positive definite
+    /// Core of the dynamics in any [`Scalar`]; slices must have length N (checked by
+    /// callers). Returns false if the mass matrix is not numerically positive definite
     /// (only possible for non-finite input); `out` is then NaN.
-    fn accel_core(&self, theta: &[f64], theta_dot: &[f64], u: f64, out: &mut [f64]) -> bool {
+    fn accel_core<S: Scalar>(&self, theta: &[S], theta_dot: &[S], u: S, out: &mut [S]) -> bool {
         let n = self.n;
+        let z = S::cst(0.0);
         let (s, co, pd) = self.absolute(theta, theta_dot);
         let mut m = self.mass_theta(&s, &co);
         // absolute-coordinate generalized forces f_j
-        let mut f = [0.0; MAX_LINKS];
+        let mut f = [z; MAX_LINKS];
         for j in 0..n {
-            let mut h = 0.0;
+            let mut h = z;
             for k in 0..n {
                 if k != j {
                     // sin(φ_j − φ_k)
-                    h += self.a[j][k] * (s[j] * co[k] - co[j] * s[k]) * pd[k] * pd[k];
+                    h += (s[j] * co[k] - co[j] * s[k]) * (pd[k] * pd[k]) * self.a[j][k];
                 }
             }
-            f[j] = self.b[j] * (self.gravity * s[j] - co[j] * u) - h;
+            f[j] = (s[j] * self.gravity - co[j] * u) * self.b[j] - h;
         }
         // rhs_i = Σ_{j≥i} f_j − c_i θ̇_i
-        let mut rhs = [0.0; MAX_LINKS];
-        let mut acc = 0.0;
+        let mut rhs = [z; MAX_LINKS];
+        let mut acc = z;
         for i in (0..n).rev() {
             acc += f[i];
-            rhs[i] = acc - self.c[i] * theta_dot[i];
+            rhs[i] = acc - theta_dot[i] * self.c[i];
         }
         let ok = cholesky_solve(&mut m, &mut rhs, n);
         for i in 0..n {
-            out[i] = if ok { rhs[i] } else { f64::NAN };
+            out[i] = if ok { rhs[i] } else { S::cst(f64::NAN) };
         }
         ok
+    }
+
+    /// The relative-coordinate mass matrix `M_θ = Sᵀ M(φ) S` (N×N) [kg m^2] at relative
+    /// angles θ \[rad\] (length N): the matrix multiplying θ̈ in the equations of motion.
+    pub fn mass_matrix(&self, theta: &[f64]) -> Result<DMatrix<f64>, ModelError> {
+        self.check_len("theta", theta.len(), self.n)?;
+        let zero = [0.0; MAX_LINKS];
+        let (s, co, _) = self.absolute(theta, &zero[..self.n]);
+        let m = self.mass_theta(&s, &co);
+        Ok(DMatrix::from_fn(self.n, self.n, |i, j| m[i][j]))
+    }
+
+    /// Joint accelerations θ̈ in any [`Scalar`] (e.g. [`crate::ad::Dual2`] for exact
+    /// derivatives): relative angles θ \[rad\], rates θ̇ [rad/s] (length N each), cart
+    /// acceleration u [m/s^2]; θ̈ [rad/s^2] is written into `out` (length N). The same
+    /// code as the `f64` path ([`Self::derivative_into`]). A mass matrix that is not
+    /// numerically positive definite (non-finite input) gives NaN values.
+    pub fn accelerations_generic<S: Scalar>(
+        &self,
+        theta: &[S],
+        theta_dot: &[S],
+        u: S,
+        out: &mut [S],
+    ) -> Result<(), ModelError> {
+        self.check_len("theta", theta.len(), self.n)?;
+        self.check_len("theta_dot", theta_dot.len(), self.n)?;
+        self.check_len("out", out.len(), self.n)?;
+        self.accel_core(theta, theta_dot, u, out);
+        Ok(())
+    }
+
+    /// Exact θ̈ with first and second derivatives (forward-mode AD, [`crate::ad::Dual2`])
+    /// with respect to the local variables `w = [θ_1..θ_N, θ̇_1..θ̇_N, u]` (2N+1 of them;
+    /// θ̈ does not depend on y, ẏ, ∫y). Units: θ \[rad\], θ̇ [rad/s], u [m/s^2].
+    pub fn accel_derivatives(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> Result<AccelDerivatives, ModelError> {
+        self.check_len("theta", theta.len(), self.n)?;
+        self.check_len("theta_dot", theta_dot.len(), self.n)?;
+        Ok(match self.n {
+            1 => self.accel_derivatives_d::<3>(theta, theta_dot, u),
+            2 => self.accel_derivatives_d::<5>(theta, theta_dot, u),
+            3 => self.accel_derivatives_d::<7>(theta, theta_dot, u),
+            4 => self.accel_derivatives_d::<9>(theta, theta_dot, u),
+            _ => self.accel_derivatives_d::<11>(theta, theta_dot, u),
+        })
+    }
+
+    fn accel_derivatives_d<const D: usize>(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> AccelDerivatives {
+        let n = self.n;
+        let zero = Dual2::<D>::cst(0.0);
+        let mut th = [zero; MAX_LINKS];
+        let mut thd = [zero; MAX_LINKS];
+        for i in 0..n {
+            th[i] = Dual2::var(theta[i], i);
+            thd[i] = Dual2::var(theta_dot[i], n + i);
+        }
+        let ud = Dual2::var(u, 2 * n);
+        let mut out = [zero; MAX_LINKS];
+        self.accel_core(&th[..n], &thd[..n], ud, &mut out[..n]);
+        let mut r = AccelDerivatives {
+            n,
+            accel: [0.0; MAX_LINKS],
+            grad: [[0.0; LOCAL_VARS]; MAX_LINKS],
+            hess: [[[0.0; LOCAL_VARS]; LOCAL_VARS]; MAX_LINKS],
+        };
+        for (i, o) in out.iter().enumerate().take(n) {
+            r.accel[i] = o.v;
+            for a in 0..D {
+                r.grad[i][a] = o.g[a];
+                for b in 0..D {
+                    r.hess[i][a][b] = o.h[a][b];
+                }
+            }
+        }
+        r
+    }
+
+    /// Exact Jacobians of [`Self::derivative`] at an arbitrary state x (length 2N+3) and
+    /// input u [m/s^2], from [`Self::accel_derivatives`]: A = ∂ẋ/∂x ((2N+3)×(2N+3)),
+    /// B = ∂ẋ/∂u ((2N+3)×1). Same shapes and meaning as [`Self::jacobian_fd`].
+    pub fn jacobian(
+        &self,
+        x: &DVector<f64>,
+        u: f64,
+    ) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
+        let d = self.state_dim();
+        self.check_len("x", x.len(), d)?;
+        let n = self.n;
+        let ad =
+            self.accel_derivatives(&x.as_slice()[1..n + 1], &x.as_slice()[n + 2..2 * n + 2], u)?;
+        let mut a = DMatrix::zeros(d, d);
+        let mut b = DMatrix::zeros(d, 1);
+        for i in 0..=n {
+            a[(i, n + 1 + i)] = 1.0;
+        }
+        b[(n + 1, 0)] = 1.0;
+        for i in 0..n {
+            for j in 0..n {
+                a[(n + 2 + i, 1 + j)] = ad.grad[i][j];
+                a[(n + 2 + i, n + 2 + j)] = ad.grad[i][n + j];
+            }
+            b[(n + 2 + i, 0)] = ad.grad[i][2 * n];
+        }
+        a[(2 * n + 2, 0)] = 1.0;
+        Ok((a, b))
     }
 
     /// Joint accelerations θ̈ [rad/s^2] for relative angles θ \[rad\], rates θ̇
@@ -632,21 +777,28 @@ impl CartPendulum {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// In-place Cholesky solve of the leading n×n block; false if not positive definite.
-fn cholesky_solve(m: &mut Mat, rhs: &mut Vect, n: usize) -> bool {
+fn cholesky_solve<S: Scalar>(
+    m: &mut [[S; MAX_LINKS]; MAX_LINKS],
+    rhs: &mut [S; MAX_LINKS],
+    n: usize,
+) -> bool {
     for j in 0..n {
-        let d = m[j][j] - m[j][..j].iter().map(|v| v * v).sum::<f64>();
-        if !(d > 0.0 && d.is_finite()) {
+        let mut d = m[j][j];
+        for &v in &m[j][..j] {
+            d -= v * v;
+        }
+        if !(d.value() > 0.0 && d.value().is_finite()) {
             return false;
         }
         let d = d.sqrt();
         m[j][j] = d;
         for i in j + 1..n {
-            let v = m[i][j] - dot(&m[i][..j], &m[j][..j]);
+            let mut v = m[i][j];
+            let (top, bottom) = m.split_at(i);
+            for (a, b) in bottom[0][..j].iter().zip(&top[j][..j]) {
+                v -= *a * *b;
+            }
             m[i][j] = v / d;
         }
     }

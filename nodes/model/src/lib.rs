@@ -31,17 +31,21 @@
 //!   and embedded in [`rig::builtin`].
 //! * [`chain`]: [`chain::CartPendulum`] dynamics, energy, equilibria,
 //!   analytic and finite-difference linearisation.
+//! * [`ad`]: the [`Scalar`] trait the dynamics are written in, and second-order
+//!   forward-mode dual numbers ([`Dual2`]) for exact Jacobians and Hessians.
 //! * [`integrate`]: fixed-step RK4 and adaptive Dormand–Prince 5(4).
 //! * [`mod@lqr`]: continuous algebraic Riccati equation and LQR gain.
 
 #![warn(missing_docs)]
 
+pub mod ad;
 pub mod chain;
 pub mod integrate;
 pub mod lqr;
 pub mod rig;
 
-pub use chain::{CartPendulum, Equilibrium, LinkPose, ModelError};
+pub use ad::{Dual2, Scalar};
+pub use chain::{AccelDerivatives, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS};
 pub use integrate::{
     dopri5, dopri5_at, rk4_step, rk4_step_fn, rk4_step_into, Dopri5Options, Dopri5Output,
     Dopri5Stats, IntegrateError, Rk4Workspace,

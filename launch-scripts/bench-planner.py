@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""Benchmark of the planner against CasADi + IPOPT on the same problem and grid.
+
+Problem: swing-up (all links down -> all up) of the rig, Hermite-Simpson (separated) with
+K intervals, free T, objective T + R * quadrature of u^2, |y|, |y'|, |u| from the rig's limits.
+CasADi gets its own model, written here from SPEC section 1 (absolute-angle mass matrix,
+relative coordinates by S), so the comparison is also a check of the Rust model; it
+starts from the same smooth guess (cosine blend, T = 2.5 s) without multi-start.
+Prints both solve times and T side by side and the ratio.
+
+    launch-scripts/bench-planner [--rig FILE] [--R 0.1] [--intervals 30]
+"""
+import argparse, json, math, subprocess, sys, tempfile, time
+from pathlib import Path
+
+import casadi as ca
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def model(rig):
+    links = rig["links"]; n = len(links); g = rig["gravity"]
+    m = [l["mass"] for l in links]; L = [l["length"] for l in links]
+    lc = [l["com"] for l in links]; I = [l["inertia"] for l in links]; c = [l["friction"] for l in links]
+    above = [sum(m[k] for k in range(i + 1, n)) for i in range(n)]
+    a = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        a[i][i] = m[i] * lc[i] ** 2 + I[i] + L[i] ** 2 * above[i]
+        for j in range(i + 1, n):
+            a[i][j] = a[j][i] = L[i] * (m[j] * lc[j] + L[j] * above[j])
+    b = [m[i] * lc[i] + L[i] * above[i] for i in range(n)]
+    x = ca.SX.sym("x", 2 * n + 3); u = ca.SX.sym("u")
+    th = x[1:n + 1]; thd = x[n + 2:2 * n + 2]
+    phi = [sum(th[k] for k in range(i + 1)) for i in range(n)]
+    phid = [sum(thd[k] for k in range(i + 1)) for i in range(n)]
+    M = ca.SX(n, n)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = a[i][j] * ca.cos(phi[i] - phi[j])
+    f = ca.SX(n, 1)
+    for j in range(n):
+        h = sum(a[j][k] * ca.sin(phi[j] - phi[k]) * phid[k] ** 2 for k in range(n) if k != j)
+        f[j] = b[j] * (g * ca.sin(phi[j]) - ca.cos(phi[j]) * u) - h
+    S = ca.DM([[1.0 if j <= i else 0.0 for j in range(n)] for i in range(n)])
+    rhs = S.T @ f - ca.vertcat(*[c[i] * thd[i] for i in range(n)])
+    thdd = ca.solve(S.T @ M @ S, rhs)
+    xdot = ca.vertcat(x[n + 1:2 * n + 2], u, thdd, x[0])
+    return n, ca.Function("f", [x, u], [xdot])
+
+
+def casadi_solve(rig, R, K, t0):
+    n, f = model(rig); nx = 2 * n + 3; lim = rig["limits"]
+    P = 2 * K + 1
+    opti = ca.Opti()
+    X = opti.variable(nx, P); U = opti.variable(1, P); T = opti.variable()
+    h = T / K
+    xa = [0.0] * nx; xa[1] = -math.pi
+    xb = [0.0] * nx
+    opti.subject_to(X[:, 0] == ca.DM(xa)); opti.subject_to(X[:, P - 1] == ca.DM(xb))
+    cost = 0
+    for k in range(K):
+        a, m_, b = 2 * k, 2 * k + 1, 2 * k + 2
+        fa, fm, fb = f(X[:, a], U[a]), f(X[:, m_], U[m_]), f(X[:, b], U[b])
+        opti.subject_to(X[:, b] - X[:, a] - h / 6 * (fa + 4 * fm + fb) == 0)
+        opti.subject_to(X[:, m_] - (X[:, a] + X[:, b]) / 2 - h / 8 * (fa - fb) == 0)
+        cost += h / 6 * (U[a] ** 2 + 4 * U[m_] ** 2 + U[b] ** 2)
+    opti.minimize(T + R * cost)
+    opti.subject_to(opti.bounded(-lim["position"], X[0, :], lim["position"]))
+    opti.subject_to(opti.bounded(-lim["velocity"], X[n + 1, :], lim["velocity"]))
+    opti.subject_to(opti.bounded(-lim["acceleration"], U, lim["acceleration"]))
+    opti.subject_to(opti.bounded(0.2, T, 15.0))
+    for j in range(P):  # same smooth guess as the Rust planner (cosine blend, u = 0)
+        tau = j / (P - 1); s = 0.5 * (1 - math.cos(math.pi * tau))
+        sd = 0.5 * math.pi * math.sin(math.pi * tau) / t0
+        opti.set_initial(X[1, j], -math.pi + math.pi * s)
+        opti.set_initial(X[n + 2, j], math.pi * sd)
+    opti.set_initial(T, t0)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 3000, "tol": 1e-8})
+    t = time.perf_counter()
+    try:
+        sol = opti.solve(); ok = True
+    except RuntimeError:
+        sol = opti.debug; ok = False
+    dt = time.perf_counter() - t
+    st = opti.stats()
+    return {"T": float(sol.value(T)), "seconds": dt, "iterations": st.get("iter_count"),
+            "status": st.get("return_status"), "ok": ok}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rig", default=str(ROOT / "nodes/model/rigs/triple-table2.yaml"))
+    ap.add_argument("--R", type=float, default=0.1)
+    ap.add_argument("--intervals", type=int, default=30)
+    ap.add_argument("--pendulum", default=str(ROOT / "target/release/pendulum"))
+    a = ap.parse_args()
+    rig = yaml.safe_load(Path(a.rig).read_text()); n = len(rig["links"])
+    frm = "-".join(["down"] * n); to = "-".join(["up"] * n)
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "plan.json"
+        t = time.perf_counter()
+        subprocess.run([a.pendulum, "plan", "--rig", a.rig, "--from", frm, "--to", to,
+                        "--R", str(a.R), "--intervals", str(a.intervals), "--coarse",
+                        str(a.intervals), "--homotopy-r", str(max(a.R, 1e-9)), "--guesses", "2.5",
+                        "--out", str(out)], check=False, stdout=subprocess.DEVNULL)
+        rust_s = time.perf_counter() - t
+        p = json.loads(out.read_text())
+    c = casadi_solve(rig, a.R, a.intervals, 2.5)
+    print(f"problem: {rig['name']} swing-up, Hermite-Simpson K = {a.intervals}, R = {a.R}")
+    print(f"{'solver':<22} {'status':<24} {'T [s]':>9} {'iters':>7} {'time [s]':>9}")
+    print(f"{'pendulum_planner SQP':<22} {str(p['status']):<24} {p['duration']:>9.5f} {p['total_iterations']:>7} {rust_s:>9.2f}")
+    print(f"{'CasADi + IPOPT':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
+    print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f}; |T difference| = {abs(p['duration'] - c['T']):.2e} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+//! `pendulum plan`: one equilibrium transition by the trajectory planner
+//! ([`pendulum_planner`]), printed and optionally written as JSON (t, x*, u*, K and the
+//! solver report).
+
+use std::time::Instant;
+
+use anyhow::Context as _;
+use pendulum_model::Rig;
+use pendulum_planner::plan::{make_plan, PlanFile};
+use pendulum_planner::planner::PlanRequest;
+use pendulum_planner::tvlqr::LqWeights;
+use pendulum_planner::verify::VerifyOptions;
+use pendulum_ros::args::Args;
+
+use crate::CliError;
+
+/// Usage of `pendulum plan`.
+pub const USAGE: &str = "\
+  pendulum plan --rig FILE --from E --to E [--R R] [--intervals N] [--scheme hs|trap]
+                [--coarse N] [--guesses T1,T2,..] [--starts K] [--seed S] [--homotopy-r R0]
+                [--umax A] [--vmax V] [--ymax Y] [--tmax T] [--max-iter N] [--out plan.json]
+      plan a transition between equilibria (e.g. down-down-down -> up-up-up); prints T,
+      status, iterations, solve time and the re-simulation error";
+
+/// Reads the planner options (see [`USAGE`]) into a request.
+pub(crate) fn request(
+    a: &mut Args,
+    rig: &Rig,
+    from: &str,
+    to: &str,
+) -> Result<PlanRequest, CliError> {
+    let mut req = PlanRequest::new(rig, from, to);
+    req.r_weight = a.get("R", req.r_weight)?;
+    req.intervals = a.get("intervals", req.intervals)?;
+    req.coarse_intervals = a.get("coarse", req.coarse_intervals)?;
+    if let Some(s) = a.opt("scheme") {
+        req.scheme = s.parse().map_err(|e: String| CliError::usage(e, USAGE))?;
+    }
+    if let Some(g) = a.opt("guesses") {
+        req.duration_guesses = g
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| CliError::usage(format!("--guesses {g:?}: {e}"), USAGE))?;
+    }
+    req.random_starts = a.get("starts", req.random_starts)?;
+    req.seed = a.get("seed", req.seed)?;
+    req.homotopy_r = a.get("homotopy-r", req.homotopy_r)?;
+    req.limits.acceleration = a.get("umax", req.limits.acceleration)?;
+    req.limits.velocity = a.get("vmax", req.limits.velocity)?;
+    req.limits.position = a.get("ymax", req.limits.position)?;
+    req.t_bounds.1 = a.get("tmax", req.t_bounds.1)?;
+    req.max_iter = a.get("max-iter", req.max_iter)?;
+    Ok(req)
+}
+
+/// One line of numbers for a plan.
+pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
+    let v = p.verification.as_ref();
+    format!(
+        "status {}; T = {:.4} s; cost {:.5}; int u^2 dt = {:.3}; max|u| = {:.2} m/s^2; \
+         iterations {} (all starts {}, QP {}); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
+         re-simulation error <= {} s: {}, max {}; P(t) min eig {}; solve {:.2} s",
+        p.status,
+        p.duration,
+        p.objective,
+        p.input_energy,
+        p.max_abs_input,
+        p.iterations,
+        p.total_iterations,
+        p.qp_iterations,
+        p.primal_residual,
+        p.dual_residual,
+        p.bound_violation,
+        v.map_or(0.0, |v| v.options.window),
+        v.map_or("-".into(), |v| format!(
+            "{:.2e}{}",
+            v.max_error_in_window,
+            if v.accurate { "" } else { " (INACCURATE)" }
+        )),
+        v.map_or("-".into(), |v| format!("{:.2e}", v.max_error)),
+        p.gains
+            .as_ref()
+            .map_or("-".into(), |g| format!("{:.3e}", g.p_min_eigenvalue)),
+        seconds
+    )
+}
+
+/// Runs `pendulum plan`.
+pub fn run(args: &[String]) -> Result<(), CliError> {
+    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
+    let rig_path: String = a.required("rig")?;
+    let from: String = a.required("from")?;
+    let to: String = a.required("to")?;
+    let out = a.opt("out");
+    let text =
+        std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
+    let rig = Rig::from_yaml_str(&text).with_context(|| rig_path.clone())?;
+    let req = request(&mut a, &rig, &from, &to)?;
+    a.finish()?;
+    let n = rig.links.len();
+    let weights = LqWeights::default_for(n);
+    let t0 = Instant::now();
+    let p = make_plan(&text, &rig, &req, &VerifyOptions::default(), &weights)
+        .map_err(|e| CliError::Failed(anyhow::anyhow!("{rig_path}: {e}")))?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!("{} -> {} on {}: {}", from, to, rig.name, summary(&p, secs));
+    println!("optimum: {}", p.chosen);
+    if let Some(path) = out {
+        let json = serde_json::to_string_pretty(&p).context("serialise plan")?;
+        std::fs::write(&path, json).with_context(|| format!("cannot write {path}"))?;
+        println!("wrote {path}");
+    }
+    if p.status.converged() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(anyhow::anyhow!(
+            "not converged: {}",
+            p.status
+        )))
+    }
+}

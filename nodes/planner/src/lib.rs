@@ -1,0 +1,19 @@
+//! # pendulum_planner
+//!
+//! Trajectory planning for the N-link cart pendulum (SPEC §2–§3, paper 1 eq. 4–6):
+//! transitions between any two rest equilibria by direct collocation
+//! ([`collocation`]: Hermite–Simpson or trapezoidal, free final time) solved by a sparse
+//! SQP ([`sqp`]: clarabel QP sub-problems, exact convexified Lagrangian Hessian from
+//! forward-mode AD, ℓ1-merit line search, elastic feasibility restoration).
+//!
+//! Pure logic: no I/O, no clocks, no threads. The `pendulum-planner` binary is the thin
+//! ROS node around it.
+
+#![warn(missing_docs)]
+
+pub mod collocation;
+pub mod plan;
+pub mod planner;
+pub mod sqp;
+pub mod tvlqr;
+pub mod verify;

@@ -1,0 +1,1127 @@
+//! A sparse SQP solver for `min f(z) s.t. c(z) = 0, lo ≤ z ≤ hi` with QP sub-problems in
+//! clarabel.
+//!
+//! Each iteration at z_k with multipliers λ_k:
+//!
+//! 1. f, ∇f, c, the sparse Jacobian J = ∂c/∂z and a positive semi-definite approximation
+//!    H of the Lagrangian Hessian `∇²f + Σ λ_i ∇²c_i` (exact and convexified by the
+//!    problem, see [`Nlp::derivatives`]) at (z_k, λ_k).
+//! 2. QP: `min ½pᵀHp + ∇fᵀp  s.t.  c + Jp = 0,  lo − z ≤ p ≤ hi − z` (fixed variables,
+//!    lo = hi, are not QP variables). If clarabel finds it infeasible, the *elastic* QP
+//!    (Fletcher's Sℓ1QP, feasibility restoration) is solved instead:
+//!    `min ½pᵀHp + ∇fᵀp + ν Σ(s⁺ + s⁻)  s.t.  c + Jp = s⁺ − s⁻,  s± ≥ 0`, with ν raised
+//!    (steering) while the linearised infeasibility is not reduced.
+//! 3. Convergence test at z_k with the QP multipliers: primal `‖c‖∞ ≤ tol_primal`, dual
+//!    `‖∇f + Jᵀλ + μ‖∞ ≤ tol_dual·max(1, ‖λ‖∞)` (μ the bound multipliers), complementarity
+//!    `max |μ_i|·dist(z_i, bound) ≤ tol_dual·max(1, ‖λ‖∞)`.
+//! 4. Backtracking line search on the ℓ1 merit `φ = f + ν‖c‖₁` (Armijo, with the QP's
+//!    predicted directional derivative), ν ≥ 1.1‖λ‖∞; one second-order correction when
+//!    the full step is rejected and the constraints are nearly satisfied (Maratos effect).
+//!
+//! Exact-Hessian steps: before step 2, the QP with the *exact* Lagrangian Hessian in the
+//! augmented form `P = H + ρJᵀJ + ρΣ_active e_ieᵢᵀ` (the same solution on the linearised
+//! constraints and the bounds active in the last QP; convex when the reduced Hessian is)
+//! is tried; its full step (or its second-order correction) is taken if it passes the
+//! merit test, else the convexified QP is used. Far from a solution the exact step is
+//! usually rejected; near one it gives the fast local convergence (measured: dual
+//! residual 5e-5 → 5e-9 → 1e-9 in two steps on the single-pendulum swing-up), which the
+//! convexified Hessian alone does not.
+//!
+//! Never panics on bad data: non-finite values, QP failures and an exhausted line search
+//! are reported as [`SqpStatus`].
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// A smooth NLP `min f(z) s.t. c(z) = 0, lo ≤ z ≤ hi` with sparse derivatives.
+pub trait Nlp {
+    /// Number of variables n.
+    fn n(&self) -> usize;
+    /// Number of equality constraints m.
+    fn m(&self) -> usize;
+    /// Lower and upper bounds (length n each, ±∞ allowed; lo = hi fixes a variable).
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>);
+    /// f(z).
+    fn objective(&self, z: &[f64]) -> f64;
+    /// c(z) into `c` (length m).
+    fn constraints(&self, z: &[f64], c: &mut [f64]);
+    /// Sparsity of J: (row, col) pairs; duplicates are summed.
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)>;
+    /// Sparsity of H, upper triangle (row ≤ col); duplicates are summed.
+    fn hessian_pattern(&self) -> Vec<(usize, usize)>;
+    /// At z with multipliers λ (length m): ∇f into `grad` (n), the values of J in
+    /// [`Self::jacobian_pattern`] order into `jac`, and the values of a positive
+    /// semi-definite approximation of `∇²f + Σ λ_i ∇²c_i` in [`Self::hessian_pattern`]
+    /// order into `hess`; if `exact` is given, also the exact (possibly indefinite)
+    /// Lagrangian Hessian in the same order. Returns whether `exact` was filled.
+    fn derivatives(
+        &self,
+        z: &[f64],
+        lambda: &[f64],
+        grad: &mut [f64],
+        jac: &mut [f64],
+        hess: &mut [f64],
+        exact: Option<&mut [f64]>,
+    ) -> bool;
+    /// Human-readable name of the bound `z_col ≤ hi` (`upper`) or `lo ≤ z_col`, used to
+    /// name the constraint that makes a problem infeasible. Bounds with the same name are
+    /// counted together.
+    fn bound_name(&self, col: usize, upper: bool) -> String;
+    /// Human-readable name of equality constraint `row`.
+    fn constraint_name(&self, row: usize) -> String;
+    /// Largest |p_col| of one QP step at z (a box trust region on that variable); ∞ by
+    /// default. The planner limits the relative change of the final time this way.
+    fn step_limit(&self, _z: &[f64], _col: usize) -> f64 {
+        f64::INFINITY
+    }
+}
+
+/// Settings of [`solve`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpOptions {
+    /// Major iteration limit.
+    pub max_iter: usize,
+    /// Primal tolerance on ‖c‖∞ (constraint units).
+    pub tol_primal: f64,
+    /// Dual (stationarity and complementarity) tolerance, relative to max(1, ‖λ‖∞).
+    pub tol_dual: f64,
+    /// Initial ℓ1 merit penalty ν.
+    pub merit_penalty: f64,
+    /// Largest elastic penalty ν before the problem is declared locally infeasible.
+    pub max_penalty: f64,
+    /// Armijo constant of the line search.
+    pub armijo: f64,
+    /// Smallest step length before [`SqpStatus::LineSearchFailed`].
+    pub min_step: f64,
+    /// Interior-point iteration limit of each QP.
+    pub qp_max_iter: u32,
+    /// ρ of the augmented-Lagrangian QP `P = H_exact + ρJᵀJ` tried first each iteration
+    /// (0 disables it and uses the convexified Hessian only).
+    pub augmented_rho: f64,
+}
+
+impl Default for SqpOptions {
+    /// 200 iterations, tol_primal 1e-8, tol_dual 1e-6, ν₀ = 10, ν_max = 1e5, Armijo 1e-4,
+    /// min step 1e-8, 200 QP iterations, augmented ρ = 1e3.
+    fn default() -> Self {
+        Self {
+            max_iter: 200,
+            tol_primal: 1e-8,
+            tol_dual: 1e-6,
+            merit_penalty: 10.0,
+            max_penalty: 1e5,
+            armijo: 1e-4,
+            min_step: 1e-8,
+            qp_max_iter: 200,
+            augmented_rho: 1e3,
+        }
+    }
+}
+
+/// How an SQP run ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum SqpStatus {
+    /// Primal, dual and complementarity tolerances met.
+    Converged,
+    /// A stationary point of the constraint violation with ‖c‖ > 0: no feasible point
+    /// nearby. `constraint` names the bound family (or constraint) with the largest
+    /// multiplier mass in the feasibility problem, i.e. the one that blocks feasibility.
+    Infeasible {
+        /// The blocking constraint, e.g. `|u| <= 1 m/s^2`.
+        constraint: String,
+        /// ‖c‖∞ at the end.
+        violation: f64,
+    },
+    /// [`SqpOptions::max_iter`] iterations without convergence.
+    IterationLimit,
+    /// No acceptable step along the QP direction.
+    LineSearchFailed,
+    /// Clarabel could not solve a QP sub-problem (numerical failure); the reason.
+    QpFailed(String),
+    /// The problem produced NaN or infinite values at the start point.
+    NonFinite,
+}
+
+impl SqpStatus {
+    /// True for [`SqpStatus::Converged`].
+    pub fn converged(&self) -> bool {
+        matches!(self, SqpStatus::Converged)
+    }
+}
+
+impl std::fmt::Display for SqpStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SqpStatus::Converged => write!(f, "converged"),
+            SqpStatus::Infeasible {
+                constraint,
+                violation,
+            } => write!(f, "infeasible ({constraint}; |c| = {violation:.2e})"),
+            SqpStatus::IterationLimit => write!(f, "iteration limit"),
+            SqpStatus::LineSearchFailed => write!(f, "line search failed"),
+            SqpStatus::QpFailed(r) => write!(f, "QP failed: {r}"),
+            SqpStatus::NonFinite => write!(f, "non-finite values"),
+        }
+    }
+}
+
+/// One major iteration (for logs).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IterLog {
+    /// f(z_k).
+    pub objective: f64,
+    /// ‖c(z_k)‖∞.
+    pub primal: f64,
+    /// Dual residual at z_k with the QP multipliers (relative, see [`SqpOptions::tol_dual`]).
+    pub dual: f64,
+    /// Step length taken.
+    pub step: f64,
+    /// ‖p‖∞ of the QP step.
+    pub step_norm: f64,
+    /// Merit penalty ν.
+    pub penalty: f64,
+    /// Interior-point iterations of the QP(s) of this iteration.
+    pub qp_iterations: u32,
+    /// The elastic (restoration) QP was used.
+    pub elastic: bool,
+    /// The step came from the exact-Hessian (augmented) QP.
+    pub exact: bool,
+}
+
+/// Result of [`solve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SqpResult {
+    /// How it ended.
+    pub status: SqpStatus,
+    /// Final point (length n).
+    pub z: Vec<f64>,
+    /// Equality multipliers λ (length m), Lagrangian `f + λᵀc`.
+    pub lambda: Vec<f64>,
+    /// f(z).
+    pub objective: f64,
+    /// ‖c(z)‖∞.
+    pub primal_residual: f64,
+    /// Relative dual residual (see [`SqpOptions::tol_dual`]) at the last QP.
+    pub dual_residual: f64,
+    /// Largest bound violation of z (0 if the bounds hold).
+    pub bound_violation: f64,
+    /// Major iterations.
+    pub iterations: usize,
+    /// Interior-point iterations of all QPs.
+    pub qp_iterations: u64,
+    /// Per-iteration log.
+    pub history: Vec<IterLog>,
+}
+
+/// Column-compressed matrix assembled from a fixed triplet pattern: `map[k]` is the
+/// position of triplet k in `nzval` (duplicates share a position).
+struct Assembly {
+    colptr: Vec<usize>,
+    rowval: Vec<usize>,
+    map: Vec<usize>,
+    rows: usize,
+    cols: usize,
+}
+
+impl Assembly {
+    fn new(rows: usize, cols: usize, trip: &[(usize, usize)]) -> Self {
+        let mut order: Vec<usize> = (0..trip.len()).collect();
+        order.sort_by_key(|&k| (trip[k].1, trip[k].0));
+        let mut colptr = vec![0usize; cols + 1];
+        let mut rowval = Vec::with_capacity(trip.len());
+        let mut map = vec![0usize; trip.len()];
+        let mut last: Option<(usize, usize)> = None;
+        for &k in &order {
+            let (r, c) = trip[k];
+            if last != Some((r, c)) {
+                rowval.push(r);
+                colptr[c + 1] += 1;
+                last = Some((r, c));
+            }
+            map[k] = rowval.len() - 1;
+        }
+        for c in 0..cols {
+            colptr[c + 1] += colptr[c];
+        }
+        Self {
+            colptr,
+            rowval,
+            map,
+            rows,
+            cols,
+        }
+    }
+
+    fn matrix(&self, vals: &[f64]) -> CscMatrix<f64> {
+        let mut nz = vec![0.0; self.rowval.len()];
+        for (k, &v) in vals.iter().enumerate() {
+            nz[self.map[k]] += v;
+        }
+        CscMatrix::new(
+            self.rows,
+            self.cols,
+            self.colptr.clone(),
+            self.rowval.clone(),
+            nz,
+        )
+    }
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, &b| a.max(b.abs()))
+}
+
+fn l1_norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x.abs()).sum()
+}
+
+/// The QP at one iterate, in the free variables.
+struct QpData<'a> {
+    limit: &'a [f64],
+    free: &'a [usize],
+    pos: &'a [Option<usize>],
+    z: &'a [f64],
+    lo: &'a [f64],
+    hi: &'a [f64],
+    grad: &'a [f64],
+    c: &'a [f64],
+    jpat: &'a [(usize, usize)],
+    jac: &'a [f64],
+    hpat: &'a [(usize, usize)],
+    hess: &'a [f64],
+    /// ρ of the augmented term ½ρ‖c + Jp‖² (0: none), and the Jacobian entries per row.
+    aug: f64,
+    /// Variables whose bound was active in the last QP: (variable, bound value).
+    active: &'a [(usize, f64)],
+    jrows: &'a [Vec<usize>],
+}
+
+/// Solution of one QP.
+struct QpSol {
+    p: Vec<f64>, // length n (0 on fixed variables)
+    lambda: Vec<f64>,
+    mu: Vec<f64>, // net bound multiplier per variable (upper − lower)
+    mu_lo: Vec<f64>,
+    mu_hi: Vec<f64>,
+    lin_infeas: f64, // ‖c + Jp‖₁
+    iterations: u32,
+}
+
+enum QpOutcome {
+    Solved(QpSol),
+    Infeasible(u32),
+    Failed(String),
+}
+
+fn solve_qp(d: &QpData, elastic: Option<f64>, opts: &SqpOptions) -> QpOutcome {
+    let nf = d.free.len();
+    let m = d.c.len();
+    let ns = if elastic.is_some() { 2 * m } else { 0 };
+    let nv = nf + ns;
+    // P (upper triangle) in free variables
+    let mut ptrip = Vec::with_capacity(d.hpat.len());
+    let mut pvals = Vec::with_capacity(d.hpat.len());
+    for (k, &(r, c)) in d.hpat.iter().enumerate() {
+        if let (Some(pr), Some(pc)) = (d.pos[r], d.pos[c]) {
+            let (a, b) = if pr <= pc { (pr, pc) } else { (pc, pr) };
+            ptrip.push((a, b));
+            pvals.push(d.hess[k]);
+        }
+    }
+    let mut q: Vec<f64> = d.free.iter().map(|&i| d.grad[i]).collect();
+    if d.aug > 0.0 {
+        // ½ρ‖c + Jp‖² = ½ρ pᵀJᵀJp + ρ cᵀJp + const: same QP solution on Jp = −c.
+        for (r, row) in d.jrows.iter().enumerate() {
+            for (a, &ka) in row.iter().enumerate() {
+                let Some(pa) = d.pos[d.jpat[ka].1] else {
+                    continue;
+                };
+                q[pa] += d.aug * d.c[r] * d.jac[ka];
+                for &kb in &row[a..] {
+                    let Some(pb) = d.pos[d.jpat[kb].1] else {
+                        continue;
+                    };
+                    let v = d.aug * d.jac[ka] * d.jac[kb];
+                    let (x, y) = if pa <= pb { (pa, pb) } else { (pb, pa) };
+                    ptrip.push((x, y));
+                    // off-diagonal pairs appear once here for (ka, kb) and once for (kb, ka)
+                    pvals.push(if ka == kb {
+                        v
+                    } else if pa == pb {
+                        2.0 * v
+                    } else {
+                        v
+                    });
+                }
+            }
+        }
+    }
+    if d.aug > 0.0 {
+        // ½ρ(p_i − (b_i − z_i))² for bounds active at the last QP solution.
+        for &(i, bound) in d.active {
+            if let Some(pi) = d.pos[i] {
+                ptrip.push((pi, pi));
+                pvals.push(d.aug);
+                q[pi] -= d.aug * (bound - d.z[i]);
+            }
+        }
+    }
+    let pm = Assembly::new(nv, nv, &ptrip).matrix(&pvals);
+    let curvature = {
+        // pᵀPp of the solution, to reject saddle steps of a non-convex P
+        let pm2 = &pm;
+        move |x: &[f64]| -> f64 {
+            let mut acc = 0.0;
+            for col in 0..pm2.n {
+                for idx in pm2.colptr[col]..pm2.colptr[col + 1] {
+                    let r = pm2.rowval[idx];
+                    let v = pm2.nzval[idx] * x[r] * x[col];
+                    acc += if r == col { v } else { 2.0 * v };
+                }
+            }
+            acc
+        }
+    };
+    if let Some(nu) = elastic {
+        q.extend(std::iter::repeat_n(nu, ns));
+    }
+    // A rows: m equalities, then bounds (upper, lower per free variable with finite bound),
+    // then the slack sign constraints.
+    let mut atrip = Vec::with_capacity(d.jpat.len() + 2 * nf + 3 * ns);
+    let mut avals = Vec::with_capacity(atrip.capacity());
+    let mut b = Vec::with_capacity(m + 2 * nf + ns);
+    for (k, &(r, c)) in d.jpat.iter().enumerate() {
+        if let Some(pc) = d.pos[c] {
+            atrip.push((r, pc));
+            avals.push(d.jac[k]);
+        }
+    }
+    b.extend(d.c.iter().map(|v| -v));
+    if elastic.is_some() {
+        for r in 0..m {
+            atrip.push((r, nf + r));
+            avals.push(-1.0);
+            atrip.push((r, nf + m + r));
+            avals.push(1.0);
+        }
+    }
+    let mut row = m;
+    let mut bound_rows: Vec<(usize, bool)> = Vec::new(); // (free index, upper)
+    for (fi, &i) in d.free.iter().enumerate() {
+        let ub = (d.hi[i] - d.z[i]).min(d.limit[i]);
+        let lb = (d.z[i] - d.lo[i]).min(d.limit[i]);
+        if ub.is_finite() {
+            atrip.push((row, fi));
+            avals.push(1.0);
+            b.push(ub);
+            bound_rows.push((fi, true));
+            row += 1;
+        }
+        if lb.is_finite() {
+            atrip.push((row, fi));
+            avals.push(-1.0);
+            b.push(lb);
+            bound_rows.push((fi, false));
+            row += 1;
+        }
+    }
+    for s in 0..ns {
+        atrip.push((row, nf + s));
+        avals.push(-1.0);
+        b.push(0.0);
+        row += 1;
+    }
+    let am = Assembly::new(row, nv, &atrip).matrix(&avals);
+    let cones = [
+        SupportedConeT::ZeroConeT(m),
+        SupportedConeT::NonnegativeConeT(row - m),
+    ];
+    let settings = match DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(opts.qp_max_iter)
+        .presolve_enable(false)
+        .build()
+    {
+        Ok(s) => s,
+        Err(e) => return QpOutcome::Failed(format!("settings: {e}")),
+    };
+    let mut solver = match DefaultSolver::new(&pm, &q, &am, &b, &cones, settings) {
+        Ok(s) => s,
+        Err(e) => return QpOutcome::Failed(format!("setup: {e}")),
+    };
+    solver.solve();
+    let sol = &solver.solution;
+    let it = sol.iterations;
+    match sol.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            return QpOutcome::Infeasible(it)
+        }
+        s => {
+            // A QP that stalled close to a solution is still usable if finite.
+            if !(matches!(
+                s,
+                SolverStatus::MaxIterations | SolverStatus::InsufficientProgress
+            ) && sol.x.iter().all(|v| v.is_finite())
+                && sol.r_prim.is_finite()
+                && sol.r_prim < 1e-5)
+            {
+                return QpOutcome::Failed(format!("{s:?} after {it} iterations"));
+            }
+        }
+    }
+    let curv = curvature(&sol.x);
+    if d.aug > 0.0 && (curv.is_nan() || curv <= 0.0) {
+        return QpOutcome::Failed("non-positive curvature along the step".into());
+    }
+    let n = d.z.len();
+    let mut p = vec![0.0; n];
+    for (fi, &i) in d.free.iter().enumerate() {
+        p[i] = sol.x[fi];
+    }
+    let lambda = sol.z[..m].to_vec();
+    let mut mu = vec![0.0; n];
+    let mut mu_lo = vec![0.0; n];
+    let mut mu_hi = vec![0.0; n];
+    for (k, &(fi, upper)) in bound_rows.iter().enumerate() {
+        let v = sol.z[m + k];
+        let i = d.free[fi];
+        if upper {
+            mu[i] += v;
+            mu_hi[i] = v;
+        } else {
+            mu[i] -= v;
+            mu_lo[i] = v;
+        }
+    }
+    // linearised infeasibility ‖c + Jp‖₁
+    let mut r = d.c.to_vec();
+    for (k, &(rr, cc)) in d.jpat.iter().enumerate() {
+        r[rr] += d.jac[k] * p[cc];
+    }
+    QpOutcome::Solved(QpSol {
+        p,
+        lambda,
+        mu,
+        mu_lo,
+        mu_hi,
+        lin_infeas: l1_norm(&r),
+        iterations: it,
+    })
+}
+
+/// Solves the NLP from `z0` (projected onto the bounds) with multipliers `lambda0`
+/// (zeros if `None`). Deterministic.
+pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptions) -> SqpResult {
+    let n = nlp.n();
+    let m = nlp.m();
+    let (lo, hi) = nlp.bounds();
+    let mut z: Vec<f64> = (0..n)
+        .map(|i| {
+            z0.get(i)
+                .copied()
+                .unwrap_or(0.0)
+                .clamp(lo[i].min(hi[i]), hi[i].max(lo[i]))
+        })
+        .collect();
+    let mut lambda: Vec<f64> = match lambda0 {
+        Some(l) if l.len() == m => l.to_vec(),
+        _ => vec![0.0; m],
+    };
+    let free: Vec<usize> = (0..n).filter(|&i| lo[i] < hi[i]).collect();
+    let mut pos = vec![None; n];
+    for (k, &i) in free.iter().enumerate() {
+        pos[i] = Some(k);
+    }
+    let jpat = nlp.jacobian_pattern();
+    let hpat = nlp.hessian_pattern();
+    let mut grad = vec![0.0; n];
+    let mut jac = vec![0.0; jpat.len()];
+    let mut hess = vec![0.0; hpat.len()];
+    let mut hess_exact = vec![0.0; hpat.len()];
+    let mut jrows: Vec<Vec<usize>> = vec![Vec::new(); m];
+    for (k, &(r, _)) in jpat.iter().enumerate() {
+        jrows[r].push(k);
+    }
+    let mut c = vec![0.0; m];
+    let mut c_trial = vec![0.0; m];
+    let mut nu = opts.merit_penalty;
+    let mut history = Vec::new();
+    let mut qp_total: u64 = 0;
+    let mut elastic_next = false;
+    let mut elastic_nu = opts.merit_penalty;
+    let mut infeasible_streak = 0usize;
+    let mut active: Vec<(usize, f64)> = Vec::new();
+
+    let mut last_mu_lo = vec![0.0; n];
+    let mut last_mu_hi = vec![0.0; n];
+
+    nlp.constraints(&z, &mut c);
+    let mut f = nlp.objective(&z);
+    let mut dual_res = f64::INFINITY;
+
+    let bound_violation =
+        |z: &[f64]| (0..n).fold(0.0f64, |a, i| a.max(lo[i] - z[i]).max(z[i] - hi[i]));
+    let finish = |status: SqpStatus,
+                  z: Vec<f64>,
+                  lambda: Vec<f64>,
+                  f: f64,
+                  c: &[f64],
+                  dual: f64,
+                  it: usize,
+                  qp: u64,
+                  history: Vec<IterLog>| {
+        let bv = bound_violation(&z);
+        SqpResult {
+            status,
+            objective: f,
+            primal_residual: inf_norm(c),
+            dual_residual: dual,
+            bound_violation: bv,
+            z,
+            lambda,
+            iterations: it,
+            qp_iterations: qp,
+            history,
+        }
+    };
+    if !f.is_finite() || c.iter().any(|v| !v.is_finite()) {
+        return finish(
+            SqpStatus::NonFinite,
+            z,
+            lambda,
+            f,
+            &c,
+            dual_res,
+            0,
+            0,
+            history,
+        );
+    }
+
+    for it in 0..opts.max_iter {
+        let want_exact = opts.augmented_rho > 0.0 && !elastic_next;
+        let have_exact = nlp.derivatives(
+            &z,
+            &lambda,
+            &mut grad,
+            &mut jac,
+            &mut hess,
+            if want_exact {
+                Some(&mut hess_exact)
+            } else {
+                None
+            },
+        ) && want_exact;
+        if grad.iter().chain(&jac).chain(&hess).any(|v| !v.is_finite()) {
+            return finish(
+                SqpStatus::NonFinite,
+                z,
+                lambda,
+                f,
+                &c,
+                dual_res,
+                it,
+                qp_total,
+                history,
+            );
+        }
+        let limit: Vec<f64> = (0..n).map(|i| nlp.step_limit(&z, i)).collect();
+        let active_prev = active.clone();
+        let data = QpData {
+            limit: &limit,
+            free: &free,
+            pos: &pos,
+            z: &z,
+            lo: &lo,
+            hi: &hi,
+            grad: &grad,
+            c: &c,
+            jpat: &jpat,
+            jac: &jac,
+            hpat: &hpat,
+            hess: &hess,
+            aug: 0.0,
+            active: &active_prev,
+            jrows: &jrows,
+        };
+        let mut qp_it = 0u32;
+        let c1 = l1_norm(&c);
+        let mut elastic = elastic_next;
+        let mut sol = None;
+        let c1_now = c1;
+        let mut exact_used = false;
+        let mut exact_step: Option<(Vec<f64>, f64, Vec<f64>, f64)> = None;
+        if have_exact {
+            let de = QpData {
+                hess: &hess_exact,
+                aug: opts.augmented_rho,
+                ..data
+            };
+            let out = solve_qp(&de, None, opts);
+            if let QpOutcome::Solved(s) = out {
+                qp_it += s.iterations;
+                let gp: f64 = grad.iter().zip(&s.p).map(|(a, b)| a * b).sum();
+                let nu_t = (1.1 * inf_norm(&s.lambda) + 1e-3).max(0.5 * nu);
+                let dphi = gp - nu_t * (c1_now - s.lin_infeas);
+                if dphi < 0.0 {
+                    // take it only if the full step passes the merit test
+                    let zt: Vec<f64> = (0..n)
+                        .map(|i| (z[i] + s.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i])))
+                        .collect();
+                    nlp.constraints(&zt, &mut c_trial);
+                    let ft = nlp.objective(&zt);
+                    let phi = ft + nu_t * l1_norm(&c_trial);
+                    if phi.is_finite() && phi <= f + nu_t * c1_now + opts.armijo * dphi {
+                        exact_step = Some((zt, ft, c_trial.clone(), nu_t));
+                        sol = Some(s);
+                        exact_used = true;
+                    } else {
+                        // second-order correction: same QP with c(z+p) − Jp
+                        let mut c_soc = c_trial.clone();
+                        for (k, &(r, cc)) in jpat.iter().enumerate() {
+                            c_soc[r] -= jac[k] * s.p[cc];
+                        }
+                        let d2 = QpData { c: &c_soc, ..de };
+                        if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
+                            qp_it += s2.iterations;
+                            let zs: Vec<f64> = (0..n)
+                                .map(|i| (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i])))
+                                .collect();
+                            let mut cs = vec![0.0; m];
+                            nlp.constraints(&zs, &mut cs);
+                            let fs = nlp.objective(&zs);
+                            let phis = fs + nu_t * l1_norm(&cs);
+                            if phis.is_finite() && phis <= f + nu_t * c1_now + opts.armijo * dphi {
+                                exact_step = Some((zs, fs, cs, nu_t));
+                                sol = Some(s);
+                                exact_used = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if !elastic && sol.is_none() {
+            match solve_qp(&data, None, opts) {
+                QpOutcome::Solved(s) => {
+                    qp_it += s.iterations;
+                    sol = Some(s);
+                }
+                QpOutcome::Infeasible(k) => {
+                    qp_it += k;
+                    elastic = true;
+                }
+                // clarabel may stall instead of certifying infeasibility: restore
+                QpOutcome::Failed(_) => elastic = true,
+            }
+        }
+        if elastic {
+            elastic_nu = elastic_nu.max(nu);
+            loop {
+                match solve_qp(&data, Some(elastic_nu), opts) {
+                    QpOutcome::Solved(s) => {
+                        qp_it += s.iterations;
+                        // Steering: raise ν while the linearised infeasibility is not reduced.
+                        let poor = s.lin_infeas > 0.5 * c1 + 1e-12;
+                        if poor && elastic_nu < opts.max_penalty {
+                            elastic_nu = (elastic_nu * 10.0).min(opts.max_penalty);
+                            sol = Some(s);
+                            continue;
+                        }
+                        sol = Some(s);
+                        break;
+                    }
+                    QpOutcome::Infeasible(_) => {
+                        return finish(
+                            SqpStatus::QpFailed("elastic QP reported infeasible".into()),
+                            z,
+                            lambda,
+                            f,
+                            &c,
+                            dual_res,
+                            it,
+                            qp_total,
+                            history,
+                        )
+                    }
+                    QpOutcome::Failed(r) => {
+                        if elastic_nu > opts.merit_penalty && sol.is_some() {
+                            // the last penalty that solved is kept
+                            break;
+                        }
+                        if elastic_nu >= opts.max_penalty && inf_norm(&c) > opts.tol_primal {
+                            // clarabel stalls at the infeasible stationary point (p = 0)
+                            let constraint = blocking_bound(nlp, &free, &last_mu_lo, &last_mu_hi)
+                                .unwrap_or_else(|| "dynamics defects".into());
+                            let violation = inf_norm(&c);
+                            return finish(
+                                SqpStatus::Infeasible {
+                                    constraint,
+                                    violation,
+                                },
+                                z,
+                                lambda,
+                                f,
+                                &c,
+                                dual_res,
+                                it,
+                                qp_total,
+                                history,
+                            );
+                        }
+                        return finish(
+                            SqpStatus::QpFailed(r),
+                            z,
+                            lambda,
+                            f,
+                            &c,
+                            dual_res,
+                            it,
+                            qp_total,
+                            history,
+                        );
+                    }
+                }
+            }
+        }
+        let Some(sol) = sol else {
+            return finish(
+                SqpStatus::QpFailed("no QP solution".into()),
+                z,
+                lambda,
+                f,
+                &c,
+                dual_res,
+                it,
+                qp_total,
+                history,
+            );
+        };
+        qp_total += qp_it as u64;
+        last_mu_lo.clone_from(&sol.mu_lo);
+        last_mu_hi.clone_from(&sol.mu_hi);
+        active.clear();
+        for &i in &free {
+            let zn = z[i] + sol.p[i];
+            let tol = 1e-7 * (1.0 + zn.abs());
+            if sol.mu_hi[i] > 1e-9 && (hi[i] - zn).abs() <= tol {
+                active.push((i, hi[i]));
+            } else if sol.mu_lo[i] > 1e-9 && (zn - lo[i]).abs() <= tol {
+                active.push((i, lo[i]));
+            }
+        }
+
+        // Convergence test at z with the QP multipliers.
+        let lam_scale = inf_norm(&sol.lambda).max(1.0);
+        let mut stat = grad.clone();
+        for (k, &(r, cc)) in jpat.iter().enumerate() {
+            stat[cc] += jac[k] * sol.lambda[r];
+        }
+        let mut dres: f64 = 0.0;
+        let mut compl: f64 = 0.0;
+        for &i in &free {
+            dres = dres.max((stat[i] + sol.mu[i]).abs());
+            if hi[i].is_finite() {
+                compl = compl.max(sol.mu_hi[i].abs() * (hi[i] - z[i]).abs());
+            }
+            if lo[i].is_finite() {
+                compl = compl.max(sol.mu_lo[i].abs() * (z[i] - lo[i]).abs());
+            }
+        }
+        dual_res = dres.max(compl) / lam_scale;
+        let primal = inf_norm(&c);
+        let pnorm = inf_norm(&sol.p);
+        let mut log = IterLog {
+            objective: f,
+            primal,
+            dual: dual_res,
+            step: 0.0,
+            step_norm: pnorm,
+            penalty: if elastic { elastic_nu } else { nu },
+            qp_iterations: qp_it,
+            elastic,
+            exact: exact_used,
+        };
+        if primal <= opts.tol_primal && dual_res <= opts.tol_dual {
+            history.push(log);
+            return finish(
+                SqpStatus::Converged,
+                z,
+                sol.lambda,
+                f,
+                &c,
+                dual_res,
+                it,
+                qp_total,
+                history,
+            );
+        }
+        // Local infeasibility: the elastic QP at the largest penalty cannot reduce ‖c‖.
+        if elastic && elastic_nu >= opts.max_penalty && sol.lin_infeas > 0.9 * c1 {
+            infeasible_streak += 1;
+        } else {
+            infeasible_streak = 0;
+        }
+        if infeasible_streak >= 3 || (elastic && pnorm < 1e-10 && primal > opts.tol_primal) {
+            history.push(log);
+            let constraint =
+                blocking_bound(nlp, &free, &last_mu_lo, &last_mu_hi).unwrap_or_else(|| {
+                    let (r, _) = c.iter().enumerate().fold((0, 0.0), |a, (i, v)| {
+                        if v.abs() > a.1 {
+                            (i, v.abs())
+                        } else {
+                            a
+                        }
+                    });
+                    nlp.constraint_name(r)
+                });
+            return finish(
+                SqpStatus::Infeasible {
+                    constraint,
+                    violation: primal,
+                },
+                z,
+                sol.lambda,
+                f,
+                &c,
+                dual_res,
+                it,
+                qp_total,
+                history,
+            );
+        }
+        elastic_next = elastic && sol.lin_infeas > 1e-9 * (1.0 + c1);
+
+        // Merit penalty and predicted directional derivative.
+        // ν ≥ 1.1‖λ‖∞ for descent; allowed to fall by half per iteration so that a
+        // restoration phase (large elastic ν) does not freeze the line search afterwards.
+        let lam_inf = inf_norm(&sol.lambda);
+        let nu_req = 1.1 * lam_inf + 1e-3;
+        nu = if nu < nu_req {
+            nu_req.max(2.0 * nu).min(if elastic {
+                elastic_nu.max(nu_req)
+            } else {
+                f64::INFINITY
+            })
+        } else {
+            nu_req.max(0.5 * nu).max(opts.merit_penalty.min(nu))
+        };
+        if !elastic {
+            elastic_nu = opts.merit_penalty.max(nu);
+        }
+        if let Some((zt, ft, ct, nu_t)) = exact_step {
+            z = zt;
+            f = ft;
+            c = ct;
+            nu = nu_t;
+            log.step = 1.0;
+            history.push(log);
+            lambda = sol.lambda;
+            continue;
+        }
+        let gp: f64 = grad.iter().zip(&sol.p).map(|(a, b)| a * b).sum();
+        let dphi = gp - nu * (c1 - sol.lin_infeas);
+        let phi0 = f + nu * c1;
+        let mut alpha = 1.0;
+        let mut z_trial = vec![0.0; n];
+        let mut accepted = false;
+        let mut soc_tried = false;
+        while alpha >= opts.min_step {
+            for i in 0..n {
+                z_trial[i] = (z[i] + alpha * sol.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
+            }
+            nlp.constraints(&z_trial, &mut c_trial);
+            let f_trial = nlp.objective(&z_trial);
+            let phi = f_trial + nu * l1_norm(&c_trial);
+            if phi.is_finite() && phi <= phi0 + opts.armijo * alpha * dphi.min(0.0) {
+                z.clone_from(&z_trial);
+                c.clone_from(&c_trial);
+                f = f_trial;
+                accepted = true;
+                break;
+            }
+            // Second-order correction (once): re-solve the QP with c(z+p) − Jp.
+            if alpha == 1.0 && !soc_tried && primal < 1e-3 && !elastic {
+                soc_tried = true;
+                let mut c_soc = c_trial.clone();
+                for (k, &(r, cc)) in jpat.iter().enumerate() {
+                    c_soc[r] -= jac[k] * sol.p[cc];
+                }
+                let d2 = QpData { c: &c_soc, ..data };
+                if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
+                    qp_total += s2.iterations as u64;
+                    let mut zs = vec![0.0; n];
+                    for i in 0..n {
+                        zs[i] = (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
+                    }
+                    let mut cs = vec![0.0; m];
+                    nlp.constraints(&zs, &mut cs);
+                    let fs = nlp.objective(&zs);
+                    let phis = fs + nu * l1_norm(&cs);
+                    if phis.is_finite() && phis <= phi0 + opts.armijo * dphi.min(0.0) {
+                        z = zs;
+                        c = cs;
+                        f = fs;
+                        accepted = true;
+                        break;
+                    }
+                }
+            }
+            alpha *= 0.5;
+        }
+        if !accepted {
+            history.push(log);
+            return finish(
+                SqpStatus::LineSearchFailed,
+                z,
+                lambda,
+                f,
+                &c,
+                dual_res,
+                it + 1,
+                qp_total,
+                history,
+            );
+        }
+        log.step = alpha;
+        history.push(log);
+        lambda = sol.lambda;
+    }
+    let it = opts.max_iter;
+    finish(
+        SqpStatus::IterationLimit,
+        z,
+        lambda,
+        f,
+        &c,
+        dual_res,
+        it,
+        qp_total,
+        history,
+    )
+}
+
+/// The bound family with the largest total multiplier in the last QP, if any is active.
+fn blocking_bound(nlp: &dyn Nlp, free: &[usize], mu_lo: &[f64], mu_hi: &[f64]) -> Option<String> {
+    let mut totals: Vec<(String, f64, usize)> = Vec::new();
+    for &i in free {
+        for (upper, v) in [(true, mu_hi[i]), (false, mu_lo[i])] {
+            if v.abs() > 1e-9 {
+                let name = nlp.bound_name(i, upper);
+                match totals.iter_mut().find(|t| t.0 == name) {
+                    Some(t) => {
+                        t.1 += v.abs();
+                        t.2 += 1;
+                    }
+                    None => totals.push((name, v.abs(), 1)),
+                }
+            }
+        }
+    }
+    totals
+        .into_iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(name, _, count)| format!("{name} (active at {count} points)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// min (z0 − 1)² + (z1 − 2)² s.t. z0² + z1² = 1, z0 ≥ 0: the answer is the unit
+    /// vector towards (1, 2), known in closed form.
+    struct Circle {
+        lo0: f64,
+    }
+
+    impl Nlp for Circle {
+        fn n(&self) -> usize {
+            2
+        }
+        fn m(&self) -> usize {
+            1
+        }
+        fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+            (vec![self.lo0, f64::NEG_INFINITY], vec![f64::INFINITY; 2])
+        }
+        fn objective(&self, z: &[f64]) -> f64 {
+            (z[0] - 1.0).powi(2) + (z[1] - 2.0).powi(2)
+        }
+        fn constraints(&self, z: &[f64], c: &mut [f64]) {
+            c[0] = z[0] * z[0] + z[1] * z[1] - 1.0;
+        }
+        fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0), (0, 1)]
+        }
+        fn hessian_pattern(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0), (1, 1)]
+        }
+        fn derivatives(
+            &self,
+            z: &[f64],
+            l: &[f64],
+            g: &mut [f64],
+            j: &mut [f64],
+            h: &mut [f64],
+            _exact: Option<&mut [f64]>,
+        ) -> bool {
+            g[0] = 2.0 * (z[0] - 1.0);
+            g[1] = 2.0 * (z[1] - 2.0);
+            j[0] = 2.0 * z[0];
+            j[1] = 2.0 * z[1];
+            let d = (2.0 + 2.0 * l[0]).max(1e-6);
+            h[0] = d;
+            h[1] = d;
+            false
+        }
+        fn bound_name(&self, col: usize, upper: bool) -> String {
+            format!("z{col} {}", if upper { "upper" } else { "lower" })
+        }
+        fn constraint_name(&self, _: usize) -> String {
+            "circle".into()
+        }
+    }
+
+    #[test]
+    fn circle_known_answer() {
+        let r = solve(
+            &Circle { lo0: 0.0 },
+            &[2.0, -1.0],
+            None,
+            &SqpOptions::default(),
+        );
+        assert!(r.status.converged(), "{:?}", r.status);
+        let s = 1.0 / 5f64.sqrt();
+        assert!(
+            (r.z[0] - s).abs() < 1e-7 && (r.z[1] - 2.0 * s).abs() < 1e-7,
+            "{:?}",
+            r.z
+        );
+        // λ from stationarity: 2(z − a) + 2λz = 0 → λ = √5 − 1.
+        assert!(
+            (r.lambda[0] - (5f64.sqrt() - 1.0)).abs() < 1e-6,
+            "{:?}",
+            r.lambda
+        );
+    }
+
+    #[test]
+    fn infeasible_bound_is_named() {
+        // z0 ≥ 2 makes z0² + z1² = 1 impossible; the blocking bound is z0's lower bound.
+        let r = solve(
+            &Circle { lo0: 2.0 },
+            &[2.0, 0.5],
+            None,
+            &SqpOptions::default(),
+        );
+        match &r.status {
+            SqpStatus::Infeasible { constraint, .. } => {
+                assert!(constraint.starts_with("z0 lower"), "{constraint}")
+            }
+            s => panic!("expected infeasible, got {s:?}"),
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! Verification of a plan by a second code path: the input is interpolated as the
+//! collocation scheme assumes (piecewise linear for trapezoidal, piecewise quadratic
+//! through knot–midpoint–knot for Hermite–Simpson) and the model is re-simulated with the
+//! adaptive Dormand–Prince integrator ([`pendulum_model::dopri5_at`], rtol 1e-10,
+//! atol 1e-12), interval by interval (the input is smooth inside each interval), from the
+//! planned start state. The state error ‖x_sim(t_j) − x*(t_j)‖∞ at every plan point is
+//! reported; the open-loop replay of an unstable plant drifts, so only the error within
+//! [`VerifyOptions::window`] is judged (SPEC §2).
+
+use nalgebra::DVector;
+use pendulum_model::{dopri5_at, CartPendulum, Dopri5Options, IntegrateError};
+use serde::{Deserialize, Serialize};
+
+use crate::collocation::Scheme;
+
+/// What to check.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VerifyOptions {
+    /// Judged window from t = 0 \[s\].
+    pub window: f64,
+    /// Largest acceptable ‖x_sim − x*‖∞ in the window (mixed units: m, rad, m/s, rad/s, m·s).
+    pub tolerance: f64,
+}
+
+impl Default for VerifyOptions {
+    /// Window 0.5 s, tolerance 1e-3.
+    fn default() -> Self {
+        Self {
+            window: 0.5,
+            tolerance: 1e-3,
+        }
+    }
+}
+
+/// Result of [`resimulate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    /// ‖x_sim(t_j) − x*(t_j)‖∞ at every plan point.
+    pub errors: Vec<f64>,
+    /// Largest error for t ≤ window.
+    pub max_error_in_window: f64,
+    /// Largest error over the whole plan.
+    pub max_error: f64,
+    /// Error at T.
+    pub final_error: f64,
+    /// Time where the error first exceeds the tolerance \[s\] (None: never).
+    pub first_exceeds_at: Option<f64>,
+    /// The options used.
+    pub options: VerifyOptions,
+    /// max_error_in_window ≤ tolerance.
+    pub accurate: bool,
+    /// Right-hand-side evaluations of the integrator.
+    pub evaluations: usize,
+}
+
+/// The input at time t \[s\] of a plan (points `times`, `inputs`) as the scheme interpolates
+/// it; clamped to [0, T].
+pub fn input_at(scheme: Scheme, times: &[f64], inputs: &[f64], t: f64) -> f64 {
+    let p = times.len();
+    if p == 0 {
+        return 0.0;
+    }
+    if p == 1 {
+        return inputs[0];
+    }
+    let t = t.clamp(times[0], times[p - 1]);
+    match scheme {
+        Scheme::Trapezoidal => {
+            let j = times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1;
+            let w = (t - times[j]) / (times[j + 1] - times[j]);
+            inputs[j] + w * (inputs[j + 1] - inputs[j])
+        }
+        Scheme::HermiteSimpson => {
+            let k = ((times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1) / 2).min((p - 3) / 2);
+            let (a, m, b) = (2 * k, 2 * k + 1, 2 * k + 2);
+            let h = times[b] - times[a];
+            let s = (t - times[a]) / h;
+            // Lagrange quadratic through s = 0, 1/2, 1
+            let (ua, um, ub) = (inputs[a], inputs[m], inputs[b]);
+            ua * 2.0 * (s - 0.5) * (s - 1.0) - um * 4.0 * s * (s - 1.0) + ub * 2.0 * s * (s - 0.5)
+        }
+    }
+}
+
+/// Re-simulates `inputs` (interpolated per `scheme`) from `states[0]` and compares with
+/// `states` at `times`.
+pub fn resimulate(
+    model: &CartPendulum,
+    scheme: Scheme,
+    times: &[f64],
+    states: &[Vec<f64>],
+    inputs: &[f64],
+    opts: &VerifyOptions,
+) -> Result<Verification, IntegrateError> {
+    let p = times.len();
+    if p < 2 || states.len() != p || inputs.len() != p {
+        return Err(IntegrateError::InvalidArgument(format!(
+            "plan with {p} times, {} states, {} inputs",
+            states.len(),
+            inputs.len()
+        )));
+    }
+    let dopts = Dopri5Options {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    let step = match scheme {
+        Scheme::Trapezoidal => 1,
+        Scheme::HermiteSimpson => 2,
+    };
+    let mut x = DVector::from_column_slice(&states[0]);
+    let mut sim = vec![x.clone()];
+    let mut evaluations = 0;
+    let mut j = 0;
+    while j < p - 1 {
+        let end = (j + step).min(p - 1);
+        let t0 = times[j];
+        let (ta, tb) = (times[j], times[end]);
+        let (ua, ub) = (inputs[j], inputs[end]);
+        let um = if step == 2 {
+            inputs[j + 1]
+        } else {
+            0.5 * (ua + ub)
+        };
+        let u = |t: f64| -> f64 {
+            let s = (t - ta) / (tb - ta);
+            if step == 1 {
+                ua + s * (ub - ua)
+            } else {
+                ua * 2.0 * (s - 0.5) * (s - 1.0) - um * 4.0 * s * (s - 1.0)
+                    + ub * 2.0 * s * (s - 0.5)
+            }
+        };
+        let out = dopri5_at(
+            |t, x: &DVector<f64>| model.derivative(x, u(t)),
+            t0,
+            &x,
+            &times[j + 1..=end],
+            &dopts,
+        )?;
+        evaluations += out.stats.evaluations;
+        x = out.states.last().cloned().unwrap_or(x);
+        sim.extend(out.states);
+        j = end;
+    }
+    let errors: Vec<f64> = sim
+        .iter()
+        .zip(states)
+        .map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()))
+        })
+        .collect();
+    let in_window = errors
+        .iter()
+        .zip(times)
+        .filter(|(_, &t)| t <= opts.window + 1e-12)
+        .fold(0.0f64, |m, (e, _)| m.max(*e));
+    let first = errors
+        .iter()
+        .zip(times)
+        .find(|(e, _)| **e > opts.tolerance)
+        .map(|(_, &t)| t);
+    Ok(Verification {
+        max_error_in_window: in_window,
+        max_error: errors.iter().fold(0.0f64, |m, e| m.max(*e)),
+        final_error: *errors.last().unwrap_or(&f64::NAN),
+        first_exceeds_at: first,
+        options: *opts,
+        accurate: in_window <= opts.tolerance,
+        errors,
+        evaluations,
+    })
+}

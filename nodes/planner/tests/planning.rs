@@ -1,0 +1,168 @@
+//! End-to-end planning on small problems, each checked through an independent path:
+//! the plan is re-simulated with the adaptive integrator (not the collocation
+//! equations), the gains come from a backward Riccati integration whose terminal value
+//! is the CARE solution, and bad inputs come back as typed errors or statuses.
+
+#![allow(clippy::needless_range_loop)] // index-heavy numerical checks
+
+use pendulum_model::{rig::builtin, CartPendulum, Rig};
+use pendulum_planner::collocation::Scheme;
+use pendulum_planner::plan::{cache_key, make_plan, to_msg};
+use pendulum_planner::planner::{plan, PlanError, PlanRequest};
+use pendulum_planner::sqp::SqpStatus;
+use pendulum_planner::tvlqr::LqWeights;
+use pendulum_planner::verify::{input_at, VerifyOptions};
+
+fn single() -> (Rig, PlanRequest) {
+    let rig = Rig::from_yaml_str(builtin::SINGLE).unwrap();
+    let mut req = PlanRequest::new(&rig, "down", "up");
+    req.r_weight = 0.1;
+    req.intervals = 30;
+    req.coarse_intervals = 30;
+    req.duration_guesses = vec![1.5];
+    (rig, req)
+}
+
+#[test]
+fn single_swing_up_converges_and_resimulates() {
+    let (rig, req) = single();
+    let p = make_plan(
+        builtin::SINGLE,
+        &rig,
+        &req,
+        &VerifyOptions {
+            window: 0.5,
+            tolerance: 1e-2,
+        },
+        &LqWeights::default_for(1),
+    )
+    .unwrap();
+    println!(
+        "single R=0.1 K=30: {:?} T={:.5} s, int u^2 {:.3}, iterations {}, resim err (0.5 s) {:.2e}, P min eig {:.3e}",
+        p.status,
+        p.duration,
+        p.input_energy,
+        p.total_iterations,
+        p.verification.as_ref().unwrap().max_error_in_window,
+        p.gains.as_ref().unwrap().p_min_eigenvalue
+    );
+    assert!(p.status.converged(), "{:?}", p.status);
+    assert!(p.primal_residual <= 1e-8 && p.bound_violation <= 1e-9);
+    // every bound holds at the points
+    for (x, u) in p.states.iter().zip(&p.inputs) {
+        assert!(x[0].abs() <= 0.5 + 1e-9 && x[2].abs() <= 2.0 + 1e-9 && u.abs() <= 30.0 + 1e-9);
+    }
+    // boundary states exactly as requested (θ1 from −π to 0, at rest, ∫y = 0)
+    let last = p.states.last().unwrap();
+    assert!(last.iter().all(|v| v.abs() < 1e-12), "{last:?}");
+    assert!((p.states[0][1] + std::f64::consts::PI).abs() < 1e-12);
+    let v = p.verification.as_ref().unwrap();
+    // Re-simulation by DOPRI5 agrees with the collocation states early on (30 HS
+    // intervals; the error is the discretisation error, then instability amplifies it).
+    assert!(v.max_error_in_window < 1e-2, "{}", v.max_error_in_window);
+    let g = p.gains.as_ref().unwrap();
+    assert!(g.positive_definite && g.k.len() == p.times.len());
+    // K(T) equals the CARE gain at the target within the Riccati integration tolerance.
+    let kt = g.k.last().unwrap();
+    for (a, b) in kt.iter().zip(&g.k_final) {
+        assert!(
+            (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+            "{kt:?} vs {:?}",
+            g.k_final
+        );
+    }
+    // message form: flattened arrays with the stated dimensions
+    let m = to_msg(&p, Default::default());
+    assert_eq!(m.states.len(), m.times.len() * m.state_dim as usize);
+    assert_eq!(m.gains.len(), m.times.len() * m.state_dim as usize);
+}
+
+#[test]
+fn deterministic_for_the_same_seed() {
+    let (rig, mut req) = single();
+    req.max_iter = 40;
+    let model = CartPendulum::new(&rig).unwrap();
+    let a = plan(&model, &req).unwrap();
+    let b = plan(&model, &req).unwrap();
+    assert_eq!(a.states, b.states);
+    assert_eq!(a.inputs, b.inputs);
+}
+
+#[test]
+fn tight_acceleration_limit_is_infeasible_and_named() {
+    let (rig, mut req) = single();
+    req.limits.acceleration = 1.0;
+    req.r_weight = 0.1;
+    req.t_bounds = (0.2, 3.0);
+    let model = CartPendulum::new(&rig).unwrap();
+    let s = plan(&model, &req).unwrap();
+    println!(
+        "|u| <= 1: {:?} after {} iterations",
+        s.status, s.total_iterations
+    );
+    match &s.status {
+        SqpStatus::Infeasible { constraint, .. } => {
+            assert!(
+                constraint.contains("|u|") || constraint.contains("T <="),
+                "{constraint}"
+            )
+        }
+        other => panic!("expected Infeasible, got {other:?}"),
+    }
+}
+
+#[test]
+fn singular_mass_matrix_is_rejected() {
+    let mut rig = Rig::from_yaml_str(builtin::DOUBLE).unwrap();
+    // a top link of negligible mass and inertia: M_θ is singular to working precision
+    rig.links[1].mass = 1e-30;
+    rig.links[1].inertia = 1e-30;
+    let model = CartPendulum::new(&rig).unwrap();
+    let req = PlanRequest::new(&rig, "down-down", "up-up");
+    match plan(&model, &req) {
+        Err(e @ PlanError::SingularMassMatrix { .. }) => {
+            assert!(e.to_string().contains("singular"), "{e}")
+        }
+        other => panic!("expected SingularMassMatrix, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_requests_are_errors() {
+    let (rig, req) = single();
+    let model = CartPendulum::new(&rig).unwrap();
+    let mut r = req.clone();
+    r.to = "down".into();
+    assert!(matches!(plan(&model, &r), Err(PlanError::BadRequest(_))));
+    let mut r = req.clone();
+    r.to = "up-up".into();
+    assert!(matches!(plan(&model, &r), Err(PlanError::Model(_))));
+    let mut r = req;
+    r.r_weight = f64::NAN;
+    assert!(matches!(plan(&model, &r), Err(PlanError::BadRequest(_))));
+}
+
+#[test]
+fn input_interpolation_matches_the_schemes() {
+    let t = [0.0, 0.5, 1.0];
+    let u = [1.0, 3.0, 2.0];
+    // quadratic through the three points
+    assert!((input_at(Scheme::HermiteSimpson, &t, &u, 0.5) - 3.0).abs() < 1e-15);
+    let q = |s: f64| {
+        1.0 * 2.0 * (s - 0.5) * (s - 1.0) - 3.0 * 4.0 * s * (s - 1.0) + 2.0 * 2.0 * s * (s - 0.5)
+    };
+    assert!((input_at(Scheme::HermiteSimpson, &t, &u, 0.25) - q(0.25)).abs() < 1e-15);
+    assert!((input_at(Scheme::Trapezoidal, &t, &u, 0.25) - 2.0).abs() < 1e-15);
+}
+
+#[test]
+fn cache_key_depends_on_rig_and_problem() {
+    let (_, req) = single();
+    let w = LqWeights::default_for(1);
+    let k = cache_key(builtin::SINGLE, &req, &w);
+    assert_eq!(k, cache_key(builtin::SINGLE, &req, &w));
+    assert_ne!(k, cache_key(builtin::DOUBLE, &req, &w));
+    let mut r2 = req.clone();
+    r2.r_weight = 0.2;
+    assert_ne!(k, cache_key(builtin::SINGLE, &r2, &w));
+}
