@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RcpSample.msg"
   "msg/RcpCommand.msg"
+  "msg/ControllerStatus.msg"
   "msg/Plan.msg"
   DEPENDENCIES std_msgs
 )

@@ -20,7 +20,9 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 pub mod io;
 pub mod std_types;
-pub use std_types::{Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Time};
+pub use std_types::{
+    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, StringMsg, Time,
+};
 
 /// A ROS 2 message definition: its package, name, `.msg` text and direct dependencies.
 #[derive(Debug)]
@@ -316,12 +318,47 @@ impl RosMessage for Plan {
     const DEF: &'static MsgDef = &PLAN_DEF;
 }
 
+/// `pendulum_msgs/msg/ControllerStatus` (see `msg/ControllerStatus.msg`).
+pub static CONTROLLER_STATUS_DEF: MsgDef = MsgDef {
+    package: "pendulum_msgs",
+    name: "ControllerStatus",
+    text: include_str!("../msg/ControllerStatus.msg"),
+    deps: &[&std_types::HEADER_DEF],
+};
+
+/// The swing-up controller's state, one per control step (`msg/ControllerStatus.msg`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ControllerStatus {
+    /// Stamp of the joint state used; `frame_id`: rig name.
+    pub header: Header,
+    /// `idle`, `feedforward`, `two-dof`, `balance`, `safe-stop`.
+    pub mode: String,
+    /// τ [s].
+    pub plan_time: f64,
+    /// T [s].
+    pub plan_duration: f64,
+    /// Largest |θi − θi*(τ)| while tracking [rad].
+    pub tracking_error: f64,
+    /// Commanded cart acceleration [m/s²].
+    pub u: f64,
+    /// Outputs armed.
+    pub armed: bool,
+    /// Why the last mode change happened.
+    pub reason: String,
+}
+
+impl RosMessage for ControllerStatus {
+    const DEF: &'static MsgDef = &CONTROLLER_STATUS_DEF;
+}
+
 /// Every message type of this crate's package and the standard ones the nodes use.
-pub fn all_defs() -> [&'static MsgDef; 10] {
+pub fn all_defs() -> [&'static MsgDef; 12] {
     [
         &RCP_SAMPLE_DEF,
         &RCP_COMMAND_DEF,
         &PLAN_DEF,
+        &CONTROLLER_STATUS_DEF,
+        &std_types::STRING_DEF,
         &std_types::TIME_DEF,
         &std_types::HEADER_DEF,
         &std_types::JOINT_STATE_DEF,

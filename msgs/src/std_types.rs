@@ -13,6 +13,14 @@ pub static TIME_DEF: MsgDef = MsgDef {
     deps: &[],
 };
 
+/// `std_msgs/msg/String`.
+pub static STRING_DEF: MsgDef = MsgDef {
+    package: "std_msgs",
+    name: "String",
+    text: "string data\n",
+    deps: &[],
+};
+
 /// `std_msgs/msg/Header`.
 pub static HEADER_DEF: MsgDef = MsgDef {
     package: "std_msgs",
@@ -220,4 +228,16 @@ pub struct DiagnosticArray {
 
 impl RosMessage for DiagnosticArray {
     const DEF: &'static MsgDef = &DIAGNOSTIC_ARRAY_DEF;
+}
+
+/// `std_msgs/msg/String` (named `StringMsg` in Rust): operator commands such as `start`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "String")]
+pub struct StringMsg {
+    /// The text.
+    pub data: String,
+}
+
+impl RosMessage for StringMsg {
+    const DEF: &'static MsgDef = &STRING_DEF;
 }

@@ -49,6 +49,14 @@ fn plan() {
     check(samples::plan());
 }
 #[test]
+fn controller_status() {
+    check(samples::controller_status());
+}
+#[test]
+fn string() {
+    check(samples::string());
+}
+#[test]
 fn joint_state() {
     check(samples::joint_state());
 }

@@ -385,6 +385,8 @@ fn every_struct_matches_its_msg_definition() {
     check(&samples::rcp_sample());
     check(&samples::rcp_command());
     check(&samples::plan());
+    check(&samples::controller_status());
+    check(&samples::string());
     check(&samples::joint_state());
     check(&samples::clock());
     check(&samples::diagnostic_array());

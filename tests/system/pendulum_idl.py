@@ -105,3 +105,20 @@ class DiagnosticStatus(idl.IdlStruct, typename="diagnostic_msgs::msg::dds_::Diag
 class DiagnosticArray(idl.IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticArray_"):
     header: Header
     status: t.sequence[DiagnosticStatus]
+
+
+@dataclass
+class String(idl.IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str
+
+
+@dataclass
+class ControllerStatus(idl.IdlStruct, typename="pendulum_msgs::msg::dds_::ControllerStatus_"):
+    header: Header
+    mode: str
+    plan_time: t.float64
+    plan_duration: t.float64
+    tracking_error: t.float64
+    u: t.float64
+    armed: bool
+    reason: str

@@ -14,8 +14,8 @@ ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / "tests" / "system"))
 
 from pendulum_idl import (  # noqa: E402
-    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Plan, RcpCommand,
-    RcpSample, Time,
+    Clock, ControllerStatus, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Plan, RcpCommand,
+    RcpSample, String, Time,
 )
 
 
@@ -43,6 +43,9 @@ def samples():
     yield "DiagnosticArray", DiagnosticArray(header, [DiagnosticStatus(
         1, "pendulum_sim: rcp", "1 bad command", "sim",
         [KeyValue("bad_commands", "1"), KeyValue("late", "0")])])
+    yield "ControllerStatus", ControllerStatus(
+        header, "two-dof", 1.25, 3.8, 0.0125, -4.5, True, "start requested")
+    yield "String", String("start")
 
 
 def main():

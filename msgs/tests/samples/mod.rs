@@ -105,3 +105,22 @@ pub fn plan() -> Plan {
         problem_json: "{\"from\":\"down-down-down\"}".into(),
     }
 }
+
+pub fn controller_status() -> ControllerStatus {
+    ControllerStatus {
+        header: header(),
+        mode: "two-dof".into(),
+        plan_time: 1.25,
+        plan_duration: 3.8,
+        tracking_error: 0.0125,
+        u: -4.5,
+        armed: true,
+        reason: "start requested".into(),
+    }
+}
+
+pub fn string() -> StringMsg {
+    StringMsg {
+        data: "start".into(),
+    }
+}
