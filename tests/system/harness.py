@@ -38,7 +38,8 @@ def new_domain() -> int:
 class Proc:
     """A node binary running as its own process, its output in a log file."""
 
-    def __init__(self, name, args, domain, log_dir, env=None):
+    def __init__(self, name, args, domain, log_dir, env=None, prefix=None):
+        """`prefix`: a command the binary runs under, e.g. `["ip", "netns", "exec", "a"]`."""
         self.name = name
         self.log_path = Path(log_dir) / f"{name}.log"
         e = dict(os.environ)
@@ -48,7 +49,7 @@ class Proc:
             raise AssertionError(f"{BIN / args[0]} is missing: build with cargo build --release")
         self.log = open(self.log_path, "w")
         self.p = subprocess.Popen(
-            [str(BIN / args[0])] + [str(a) for a in args[1:]],
+            list(prefix or []) + [str(BIN / args[0])] + [str(a) for a in args[1:]],
             stdout=self.log, stderr=subprocess.STDOUT, env=e, cwd=ROOT,
         )
 

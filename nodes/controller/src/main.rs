@@ -1,33 +1,49 @@
-//! `pendulum-controller`: LQ balancing as a ROS 2 node (see the crate doc).
+//! `pendulum-controller`: LQ balancing (`--mode balance`) or the 2-DOF swing-up
+//! (`--mode swingup`) as a ROS 2 node (see the crate doc for topics).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use pendulum_controller::{command, LqBalance, LqConfig, SampleIndex};
-use pendulum_model::{Equilibrium, Rig};
+use pendulum_controller::two_dof::{Mode, Reference, TwoDof, TwoDofLimits, TwoDofOutput};
+use pendulum_controller::{command, ControlOutput, LqBalance, LqConfig, SampleIndex};
+use pendulum_model::{rig, Equilibrium, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{
-    DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpCommand, RcpSample,
+    ControllerStatus, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Plan,
+    RcpCommand, RcpSample, StringMsg,
 };
 use pendulum_ros::args::Args;
 use pendulum_ros::mio1::{Events, Interest, Poll, Token};
 use pendulum_ros::shutdown::Shutdown;
 use pendulum_ros::topics::{self, RigTopics};
-use pendulum_ros::{qos, RosEnv, RosNode};
+use pendulum_ros::{qos, Publisher, RosEnv, RosNode};
 
 const USAGE: &str = "\
 usage: pendulum-controller --rig FILE [options]
-  --rig FILE             rig file (YAML): the model the LQR is designed on
+  --rig FILE             rig file (YAML): the model the gains are designed on
   --channels FILE        channel map (YAML); default: acceleration on DAC 0, 3 (m/s^2)/V
   --ns NAME              topic namespace (default cart_pendulum)
+  --rate HZ              the unit's sample rate (default 1000)
+  --mode M               balance (default: LQR at an equilibrium) or swingup (2-DOF along the
+                         plan on /<ns>/plan, then the plan's final LQR)
+ balance:
   --equilibrium E        e.g. up-up-up (default: all up)
   --q Q1,..,Q9           diagonal of Q (default 100 on positions, 1 on rates, 10 on int y)
   --r R                  input weight (default 1)
   --max-angle DEG        disarm when a joint is further from the equilibrium (default 30)
-  --rate HZ              the unit's sample rate (default 1000)";
+ swingup (nothing moves until started: `start` / `start-feedforward` on
+ /<ns>/controller/command, std_msgs/String, or --autostart):
+  --autostart M          two-dof or feedforward: start by itself S seconds after a usable plan
+                         arrived (--start-after S, default 1)
+  --max-tracking-error R safe stop while tracking when an angle is R rad off the plan (default 0.5)
+  --state-timeout-ms MS  safe stop when no joint state came for MS ms of sample time (default 5)
+  --ff-lead-periods P    evaluate u* P sample periods ahead (default 1.5: the command acts one
+                         tick after its sample)";
 
 const SAMPLES: Token = Token(0);
 const STATES: Token = Token(1);
+const PLANS: Token = Token(2);
+const OPERATOR: Token = Token(3);
 
 fn main() -> std::process::ExitCode {
     match run() {
@@ -39,11 +55,129 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// The swing-up law with its plan handling.
+struct Swingup {
+    ctrl: Option<TwoDof>,
+    limits: TwoDofLimits,
+    rig_hash: String,
+    autostart: Option<bool>,
+    start_after: Duration,
+    plan_at: Option<Instant>,
+    state_timeout_s: f64,
+    plans_refused: u64,
+}
+
+impl Swingup {
+    fn plan(&mut self, p: &Plan) {
+        if self.ctrl.as_ref().is_some_and(|c| c.mode() != Mode::Idle) {
+            eprintln!("pendulum-controller: a new plan arrived while running; ignored");
+            return;
+        }
+        match Reference::from_plan(p, Some(&self.rig_hash)) {
+            Ok(r) => {
+                eprintln!(
+                    "pendulum-controller: plan {} -> {} accepted: T = {:.3} s, {} points",
+                    p.from_equilibrium,
+                    p.to_equilibrium,
+                    r.duration(),
+                    p.times.len()
+                );
+                self.ctrl = Some(TwoDof::new(r, self.limits.clone()));
+                self.plan_at = Some(Instant::now());
+            }
+            Err(e) => {
+                self.plans_refused += 1;
+                eprintln!("pendulum-controller: plan refused: {e}");
+            }
+        }
+    }
+
+    fn operator(&mut self, cmd: &str) {
+        let Some(c) = self.ctrl.as_mut() else {
+            eprintln!("pendulum-controller: {cmd:?} ignored: no usable plan yet");
+            return;
+        };
+        let ok = match cmd.trim() {
+            "start" => c.start(false),
+            "start-feedforward" => c.start(true),
+            "stop" => {
+                c.stop("stop requested");
+                true
+            }
+            "reset" => {
+                c.reset();
+                true
+            }
+            other => {
+                eprintln!("pendulum-controller: unknown command {other:?} (start, start-feedforward, stop, reset)");
+                return;
+            }
+        };
+        eprintln!(
+            "pendulum-controller: {cmd:?} -> {}{}",
+            c.mode().name(),
+            if ok { "" } else { " (not from this mode)" }
+        );
+    }
+
+    fn maybe_autostart(&mut self) {
+        if let (Some(ff), Some(at), Some(c)) = (self.autostart, self.plan_at, self.ctrl.as_mut()) {
+            if at.elapsed() >= self.start_after && c.mode() == Mode::Idle {
+                c.start(ff);
+                eprintln!("pendulum-controller: autostart -> {}", c.mode().name());
+                self.autostart = None;
+            }
+        }
+    }
+}
+
+enum Law {
+    Balance(LqBalance),
+    Swingup(Swingup),
+}
+
+/// The cart position and velocity from the cart encoder of the samples, for braking when the
+/// estimator is gone.
+#[derive(Default)]
+struct CartTracker {
+    last: Option<(f64, f64)>,
+    velocity: f64,
+}
+
+impl CartTracker {
+    fn update(&mut self, t: f64, y: f64) {
+        if let Some((lt, ly)) = self.last {
+            let dt = t - lt;
+            if dt > 0.0 {
+                // First-order smoothing, 5 ms.
+                let a = (dt / 0.005).min(1.0);
+                self.velocity += a * ((y - ly) / dt - self.velocity);
+            }
+        }
+        self.last = Some((t, y));
+    }
+}
+
+fn status_msg(header: &Header, o: &TwoDofOutput, c: &TwoDof) -> ControllerStatus {
+    ControllerStatus {
+        header: header.clone(),
+        mode: o.mode.name().into(),
+        plan_time: o.plan_time,
+        plan_duration: c.reference().duration(),
+        tracking_error: o.tracking_error,
+        u: o.u,
+        armed: o.armed,
+        reason: c.reason().into(),
+    }
+}
+
 fn run() -> anyhow::Result<()> {
     let mut args = Args::from_env(&[], USAGE)?;
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
     let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let rate: f64 = args.get("rate", 1000.0)?;
+    let mode: String = args.get("mode", "balance".to_string())?;
     let eq = args.opt("equilibrium");
     let q = args.opt("q");
     let r: Option<f64> = args
@@ -52,9 +186,19 @@ fn run() -> anyhow::Result<()> {
         .transpose()
         .context("--r")?;
     let max_angle: f64 = args.get("max-angle", 30.0)?;
-    let period = 1.0 / args.get::<f64>("rate", 1000.0)?;
+    let autostart = args.opt("autostart");
+    let start_after: f64 = args.get("start-after", 1.0)?;
+    let max_tracking: f64 = args.get("max-tracking-error", 0.5)?;
+    let timeout_ms: f64 = args.get("state-timeout-ms", 5.0)?;
+    let lead_periods: f64 = args.get("ff-lead-periods", 1.5)?;
     args.finish()?;
+    if !(rate > 0.0 && rate <= 2000.0) {
+        anyhow::bail!("--rate {rate}: the unit samples at up to 2000 Hz");
+    }
+    let period = 1.0 / rate;
 
+    let rig_text =
+        std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
     let rig = Rig::load(&rig_path)?;
     let n = rig.links.len();
     let map = match &channels_path {
@@ -64,31 +208,64 @@ fn run() -> anyhow::Result<()> {
             ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
         }
     };
-    let mut cfg = LqConfig::upright(n);
-    cfg.max_angle_deg = max_angle;
-    if let Some(e) = eq {
-        cfg.equilibrium = Equilibrium::parse_for(&e, n)?;
-    }
-    if let Some(q) = q {
-        cfg.weights.q = q
-            .split(',')
-            .map(|v| v.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("--q {q:?}"))?;
-    }
-    if let Some(r) = r {
-        cfg.weights.r = r;
-    }
-    let eq_name = cfg.equilibrium.to_string();
-    let mut ctrl = LqBalance::new(&rig, cfg)?;
-    eprintln!(
-        "pendulum-controller: LQR at {eq_name}, K = {:?}, Riccati residual {:.1e}",
-        ctrl.gain()
-            .iter()
-            .map(|k| (k * 1000.0).round() / 1000.0)
-            .collect::<Vec<_>>(),
-        ctrl.riccati_residual()
-    );
+    let mut law = match mode.as_str() {
+        "balance" => {
+            let mut cfg = LqConfig::upright(n);
+            cfg.max_angle_deg = max_angle;
+            if let Some(e) = eq {
+                cfg.equilibrium = Equilibrium::parse_for(&e, n)?;
+            }
+            if let Some(q) = q {
+                cfg.weights.q = q
+                    .split(',')
+                    .map(|v| v.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("--q {q:?}"))?;
+            }
+            if let Some(r) = r {
+                cfg.weights.r = r;
+            }
+            let eq_name = cfg.equilibrium.to_string();
+            let ctrl = LqBalance::new(&rig, cfg)?;
+            eprintln!(
+                "pendulum-controller: LQR at {eq_name}, K = {:?}, Riccati residual {:.1e}",
+                ctrl.gain()
+                    .iter()
+                    .map(|k| (k * 1000.0).round() / 1000.0)
+                    .collect::<Vec<_>>(),
+                ctrl.riccati_residual()
+            );
+            Law::Balance(ctrl)
+        }
+        "swingup" => {
+            let autostart = match autostart.as_deref() {
+                None => None,
+                Some("two-dof") => Some(false),
+                Some("feedforward") => Some(true),
+                Some(o) => anyhow::bail!("--autostart {o:?}: two-dof or feedforward"),
+            };
+            let mut limits = TwoDofLimits::for_rig(rig.limits.acceleration, rig.limits.position);
+            limits.max_tracking_error = max_tracking;
+            limits.max_balance_angle = max_angle.to_radians();
+            limits.feedforward_lead = lead_periods * period;
+            eprintln!(
+                "pendulum-controller: 2-DOF swing-up, waiting for a plan for rig {} (file hash {})",
+                rig.name,
+                rig::text_hash(&rig_text)
+            );
+            Law::Swingup(Swingup {
+                ctrl: None,
+                limits,
+                rig_hash: rig::text_hash(&rig_text),
+                autostart,
+                start_after: Duration::from_secs_f64(start_after.max(0.0)),
+                plan_at: None,
+                state_timeout_s: timeout_ms * 1e-3,
+                plans_refused: 0,
+            })
+        }
+        other => anyhow::bail!("--mode {other:?}: balance or swingup"),
+    };
 
     let shutdown = Shutdown::install()?;
     let env = RosEnv::from_env()?;
@@ -100,16 +277,40 @@ fn run() -> anyhow::Result<()> {
     let command_pub = node.publisher::<RcpCommand>(&topics.command(), &stream)?;
     let diag_pub =
         node.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, &qos::default_profile())?;
-
     let mut poll = Poll::new()?;
     poll.registry()
         .register(&mut sample_sub, SAMPLES, Interest::READABLE)?;
     poll.registry()
         .register(&mut state_sub, STATES, Interest::READABLE)?;
+    let mut swingup_io = None;
+    if matches!(law, Law::Swingup(_)) {
+        let mut plan_sub = node.subscription::<Plan>(&topics.plan(), &qos::latched())?;
+        let mut op_sub =
+            node.subscription::<StringMsg>(&topics.controller_command(), &qos::default_profile())?;
+        let status_pub =
+            node.publisher::<ControllerStatus>(&topics.controller_status(), &stream)?;
+        poll.registry()
+            .register(&mut plan_sub, PLANS, Interest::READABLE)?;
+        poll.registry()
+            .register(&mut op_sub, OPERATOR, Interest::READABLE)?;
+        swingup_io = Some((plan_sub, op_sub, status_pub));
+    }
+
     let mut events = Events::with_capacity(8);
     let mut index = SampleIndex::new(256);
-    let (mut seq, mut bad_states, mut unmatched) = (0u32, 0u64, 0u64);
+    let mut cart = CartTracker::default();
+    let (mut seq, mut bad_states, mut inferred) = (0u32, 0u64, 0u64);
+    let mut newest_sample: Option<(Header, u32)> = None;
+    let mut last_state_t: Option<f64> = None;
+    let mut answered: u32 = 0;
     let mut reported_fault = false;
+    let publish =
+        |out: ControlOutput, answers: u32, header: &Header, seq: &mut u32| -> anyhow::Result<()> {
+            *seq = seq.wrapping_add(1);
+            command_pub
+                .publish(command(&map, out, *seq, answers, header))
+                .map_err(|e| anyhow::anyhow!("publish command: {e}"))
+        };
     while !shutdown.requested() {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
             if e.kind() == std::io::ErrorKind::Interrupted {
@@ -117,10 +318,28 @@ fn run() -> anyhow::Result<()> {
             }
             return Err(e.into());
         }
-        // Samples first: a state's sample is (nearly always) already here, one hop away.
-        while let Ok(Some((s, _))) = sample_sub.take() {
-            index.insert(s.header.stamp, s.sequence);
+        if let (Law::Swingup(s), Some((plan_sub, op_sub, _))) = (&mut law, &mut swingup_io) {
+            while let Ok(Some((p, _))) = plan_sub.take() {
+                s.plan(&p);
+            }
+            while let Ok(Some((c, _))) = op_sub.take() {
+                s.operator(&c.data);
+            }
+            s.maybe_autostart();
         }
+        // Samples first: a state's sample is (nearly always) already here, one hop away.
+        let drain_samples = |index: &mut SampleIndex,
+                             cart: &mut CartTracker,
+                             newest: &mut Option<(Header, u32)>| {
+            while let Ok(Some((s, _))) = sample_sub.take() {
+                index.insert(s.header.stamp, s.sequence);
+                let y = map.cart_zero_m
+                    + s.encoder[map.cart_encoder] as f64 / rig.sensors.cart_counts_per_metre;
+                cart.update(s.header.stamp.as_secs_f64(), y);
+                *newest = Some((s.header.clone(), s.sequence));
+            }
+        };
+        drain_samples(&mut index, &mut cart, &mut newest_sample);
         loop {
             let js = match state_sub.take() {
                 Ok(Some((js, _))) => js,
@@ -131,7 +350,28 @@ fn run() -> anyhow::Result<()> {
                     continue;
                 }
             };
-            let out = match ctrl.step(&js) {
+            let out = match &mut law {
+                Law::Balance(c) => c.step(&js).map_err(|e| e.to_string()),
+                Law::Swingup(s) => match s.ctrl.as_mut() {
+                    None => Ok(ControlOutput {
+                        u: 0.0,
+                        armed: false,
+                    }),
+                    Some(c) => match c.step(&js) {
+                        Ok(o) => {
+                            if let Some((_, _, status_pub)) = &swingup_io {
+                                let _ = status_pub.publish(status_msg(&js.header, &o, c));
+                            }
+                            Ok(ControlOutput {
+                                u: o.u,
+                                armed: o.armed,
+                            })
+                        }
+                        Err(e) => Err(e.to_string()),
+                    },
+                },
+            };
+            let out = match out {
                 Ok(o) => o,
                 Err(e) => {
                     bad_states += 1;
@@ -141,65 +381,123 @@ fn run() -> anyhow::Result<()> {
                     continue;
                 }
             };
-            if let (Some(f), false) = (ctrl.fault(), reported_fault) {
-                eprintln!("pendulum-controller: FAULT, outputs disarmed: {f}");
-                reported_fault = true;
+            last_state_t = Some(js.header.stamp.as_secs_f64());
+            if let (Law::Balance(c), false) = (&law, reported_fault) {
+                if let Some(f) = c.fault() {
+                    eprintln!("pendulum-controller: FAULT, outputs disarmed: {f}");
+                    reported_fault = true;
+                }
             }
             if index.lookup(js.header.stamp).is_none() {
-                while let Ok(Some((s, _))) = sample_sub.take() {
-                    index.insert(s.header.stamp, s.sequence);
-                }
+                drain_samples(&mut index, &mut cart, &mut newest_sample);
             }
             let answers = match index.lookup_or_infer(js.header.stamp, period) {
                 Some((a, exact)) => {
                     if !exact {
-                        unmatched += 1;
+                        inferred += 1;
                     }
                     a
                 }
                 None => {
-                    unmatched += 1;
+                    inferred += 1;
                     0
                 }
             };
-            seq = seq.wrapping_add(1);
-            let cmd = command(&map, out, seq, answers, &js.header);
-            command_pub
-                .publish(cmd)
-                .map_err(|e| anyhow::anyhow!("publish command: {e}"))?;
-            if seq % 1000 == 0 {
-                let d = DiagnosticArray {
-                    header: js.header.clone(),
-                    status: vec![DiagnosticStatus {
-                        level: if ctrl.fault().is_some() {
-                            DiagnosticStatus::ERROR
-                        } else if bad_states > 0 || unmatched > 0 {
-                            DiagnosticStatus::WARN
-                        } else {
-                            DiagnosticStatus::OK
+            answered = answers;
+            publish(out, answers, &js.header, &mut seq)?;
+        }
+        // No joint state for the newest sample for too long: the estimator is gone.
+        if let (Law::Swingup(s), Some((h, sample_seq))) = (&mut law, &newest_sample) {
+            let t = h.stamp.as_secs_f64();
+            let stale = last_state_t.is_none_or(|ls| t - ls > s.state_timeout_s);
+            if let Some(c) = s.ctrl.as_mut() {
+                if c.mode() != Mode::Idle && stale && *sample_seq != answered {
+                    let y = cart.last.map_or(0.0, |(_, y)| y);
+                    let o =
+                        c.state_timeout(t, y, cart.velocity, "no joint state from the estimator");
+                    if let Some((_, _, status_pub)) = &swingup_io {
+                        let _ = status_pub.publish(status_msg(h, &o, c));
+                    }
+                    answered = *sample_seq;
+                    publish(
+                        ControlOutput {
+                            u: o.u,
+                            armed: o.armed,
                         },
-                        name: "pendulum_controller: lq".into(),
-                        message: ctrl.fault().unwrap_or("balancing").to_string(),
-                        hardware_id: topics.namespace().into(),
-                        values: vec![
-                            KeyValue::new("commands", seq),
-                            KeyValue::new("bad_states", bad_states),
-                            KeyValue::new("inferred_sample_sequences", unmatched),
-                            KeyValue::new("u", format!("{:.4}", out.u)),
-                            KeyValue::new("integral_y", format!("{:.5}", ctrl.integral())),
-                        ],
-                    }],
-                };
-                let _ = diag_pub.publish(d);
+                        *sample_seq,
+                        h,
+                        &mut seq,
+                    )?;
+                }
             }
+        }
+        if seq > 0 && seq % 1000 == 0 {
+            diagnostics(&diag_pub, &law, &topics, seq, bad_states, inferred);
         }
     }
     eprintln!(
-        "pendulum-controller: {seq} commands, {bad_states} bad states, {unmatched} sample sequences inferred{}",
-        ctrl.fault()
-            .map(|f| format!(", fault: {f}"))
-            .unwrap_or_default()
+        "pendulum-controller: {seq} commands, {bad_states} bad states, {inferred} sample sequences inferred{}",
+        match &law {
+            Law::Balance(c) => c.fault().map(|f| format!(", fault: {f}")).unwrap_or_default(),
+            Law::Swingup(s) => s
+                .ctrl
+                .as_ref()
+                .map(|c| format!(", mode {}: {}", c.mode().name(), c.reason()))
+                .unwrap_or_else(|| ", no plan received".into()),
+        }
     );
     std::thread::sleep(Duration::from_millis(200));
     Ok(())
+}
+
+fn diagnostics(
+    diag_pub: &Publisher<DiagnosticArray>,
+    law: &Law,
+    topics: &RigTopics,
+    seq: u32,
+    bad_states: u64,
+    inferred: u64,
+) {
+    let (level, message, name) = match law {
+        Law::Balance(c) => (
+            if c.fault().is_some() {
+                DiagnosticStatus::ERROR
+            } else if bad_states > 0 {
+                DiagnosticStatus::WARN
+            } else {
+                DiagnosticStatus::OK
+            },
+            c.fault().unwrap_or("balancing").to_string(),
+            "pendulum_controller: lq",
+        ),
+        Law::Swingup(s) => (
+            if s.plans_refused > 0 || bad_states > 0 {
+                DiagnosticStatus::WARN
+            } else {
+                DiagnosticStatus::OK
+            },
+            s.ctrl
+                .as_ref()
+                .map_or("no plan".to_string(), |c| c.mode().name().to_string()),
+            "pendulum_controller: 2dof",
+        ),
+    };
+    let d = DiagnosticArray {
+        header: Header {
+            stamp: pendulum_msgs::Time::now_wall(),
+            frame_id: topics.namespace().into(),
+        },
+        status: vec![DiagnosticStatus {
+            level,
+            name: name.into(),
+            message,
+            hardware_id: topics.namespace().into(),
+            values: vec![
+                KeyValue::new("commands", seq),
+                KeyValue::new("bad_states", bad_states),
+                KeyValue::new("inferred_sample_sequences", inferred),
+            ],
+        }],
+    };
+    let _ = diag_pub.publish(d);
 }

@@ -20,7 +20,7 @@
 //! tracking error ‖x − x*‖ (angles only, wrapped) exceeds `max_tracking_error` while tracking,
 //! when a joint leaves `max_balance_angle` of the target in balance, or on [`TwoDof::stop`].
 
-use pendulum_msgs::JointState;
+use pendulum_msgs::{JointState, Plan};
 
 /// Errors of building a reference or stepping the controller.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -128,6 +128,46 @@ impl Reference {
         })
     }
 
+    /// The reference of a `pendulum_msgs/Plan`, refused unless it is usable (converged,
+    /// verified, with gains), has one input, and was planned for the rig whose file hashes to
+    /// `rig_hash` (FNV-1a 64, hex; `None` skips that check).
+    pub fn from_plan(plan: &Plan, rig_hash: Option<&str>) -> Result<Self, TwoDofError> {
+        if let Some(h) = rig_hash {
+            if plan.rig_hash != h {
+                return Err(TwoDofError::BadPlan(format!(
+                    "the plan is for rig {:?} (file hash {}), this controller runs rig file hash {h}",
+                    plan.rig_name, plan.rig_hash
+                )));
+            }
+        }
+        if !plan.usable {
+            return Err(TwoDofError::BadPlan(format!(
+                "plan {} -> {} is not usable (status {})",
+                plan.from_equilibrium, plan.to_equilibrium, plan.status
+            )));
+        }
+        if plan.input_dim != 1 {
+            return Err(TwoDofError::BadPlan(format!(
+                "{} inputs; the cart pendulum has one",
+                plan.input_dim
+            )));
+        }
+        let interpolation = match plan.scheme.as_str() {
+            "hermite-simpson" => Interpolation::QuadraticMidpoints,
+            "trapezoidal" => Interpolation::Linear,
+            other => return Err(TwoDofError::BadPlan(format!("unknown scheme {other:?}"))),
+        };
+        Reference::new(
+            plan.times.clone(),
+            plan.states.clone(),
+            plan.inputs.clone(),
+            plan.gains.clone(),
+            plan.final_gain.clone(),
+            plan.state_dim as usize,
+            interpolation,
+        )
+    }
+
     /// Duration T [s].
     pub fn duration(&self) -> f64 {
         *self.times.last().expect("at least two points")
@@ -227,11 +267,15 @@ pub struct TwoDofLimits {
     pub brake_time: f64,
     /// Below this |ẏ| [m/s] the safe stop turns the outputs off.
     pub rest_speed: f64,
+    /// How far ahead u*(τ) is evaluated [s]: a command computed from the sample at t_k acts
+    /// over [t_k+1, t_k+2], so 1.5 sample periods centres the feedforward on that interval.
+    pub feedforward_lead: f64,
 }
 
 impl TwoDofLimits {
     /// Defaults for a rig with acceleration limit `u_max` and rail half-length `rail`:
-    /// 5 cm rail margin, 0.5 rad tracking error, 30° in balance, 50 ms braking, 1 cm/s rest.
+    /// 5 cm rail margin, 0.5 rad tracking error, 30° in balance, 50 ms braking, 1 cm/s rest,
+    /// no feedforward lead (set it to 1.5 sample periods on a unit with a one-tick delay).
     pub fn for_rig(u_max: f64, rail: f64) -> Self {
         TwoDofLimits {
             u_max,
@@ -241,6 +285,7 @@ impl TwoDofLimits {
             max_balance_angle: 30f64.to_radians(),
             brake_time: 0.05,
             rest_speed: 0.01,
+            feedforward_lead: 0.0,
         }
     }
 }
@@ -418,7 +463,11 @@ impl TwoDof {
                 tracking_error = (1..=n)
                     .map(|i| wrap_pi(x[i] - r.x[i]).abs())
                     .fold(0.0, f64::max);
-                let mut u = r.u;
+                let mut u = if lim.feedforward_lead > 0.0 {
+                    self.reference.at(tau + lim.feedforward_lead).u
+                } else {
+                    r.u
+                };
                 if self.mode == Mode::TwoDof {
                     for (j, kj) in r.k.iter().enumerate() {
                         let mut d = x[j] - r.x[j];
@@ -479,6 +528,30 @@ impl TwoDof {
             plan_time: tau,
             tracking_error,
         })
+    }
+
+    /// No joint state came for a sample (the estimator stopped): brake to a safe stop on the
+    /// cart position `y` [m] and velocity `ydot` [m/s] measured by other means (the cart
+    /// encoder), stamped `t` [s]. Returns the decision (outputs off once at rest, and when idle).
+    pub fn state_timeout(&mut self, t: f64, y: f64, ydot: f64, reason: &str) -> TwoDofOutput {
+        self.stop(reason);
+        let n = self.n_links;
+        let mut x = vec![0.0; 2 * n + 3];
+        x[0] = y;
+        x[n + 1] = ydot;
+        let (u, armed) = match self.mode {
+            Mode::SafeStop if ydot.abs() >= self.limits.rest_speed && ydot.is_finite() => {
+                (self.brake(&x), true)
+            }
+            _ => (0.0, false),
+        };
+        TwoDofOutput {
+            u,
+            armed,
+            mode: self.mode,
+            plan_time: self.t0.map_or(0.0, |t0| t - t0),
+            tracking_error: 0.0,
+        }
     }
 
     fn brake(&self, x: &[f64]) -> f64 {
@@ -642,6 +715,73 @@ mod tests {
         assert!(!o.armed && o.u == 0.0);
         c.reset();
         assert_eq!(c.mode(), Mode::Idle);
+    }
+
+    #[test]
+    fn a_missing_estimator_brakes_on_the_cart_encoder() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        c.start(false);
+        c.step(&js(0.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
+        let o = c.state_timeout(0.006, 0.1, 0.5, "no joint state for 5 ms");
+        assert_eq!(o.mode, Mode::SafeStop);
+        assert!(o.armed && (o.u + 10.0).abs() < 1e-12, "{o:?}");
+        assert!(c.reason().contains("no joint state"));
+        let o = c.state_timeout(0.5, 0.12, 0.0, "no joint state for 5 ms");
+        assert!(!o.armed && o.u == 0.0);
+    }
+
+    #[test]
+    fn feedforward_lead_evaluates_u_ahead() {
+        let mut lim = TwoDofLimits::for_rig(30.0, 0.5);
+        lim.feedforward_lead = 0.1;
+        let mut c = TwoDof::new(reference(Interpolation::QuadraticMidpoints), lim);
+        c.start(true);
+        c.step(&js(0.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
+        let th = -std::f64::consts::PI + 0.5 * std::f64::consts::PI;
+        let o = c.step(&js(0.5, 0.0, th, 0.0)).unwrap();
+        assert!((o.u - 0.36).abs() < 1e-12, "u*(0.6) = 0.36, got {}", o.u);
+    }
+
+    fn plan_msg() -> Plan {
+        let r = reference(Interpolation::QuadraticMidpoints);
+        Plan {
+            rig_name: "test".into(),
+            rig_hash: "00ff".into(),
+            scheme: "hermite-simpson".into(),
+            usable: true,
+            status: "converged".into(),
+            duration: r.duration(),
+            state_dim: 5,
+            input_dim: 1,
+            times: r.times.clone(),
+            states: r.states.clone(),
+            inputs: r.inputs.clone(),
+            gains: r.gains.clone(),
+            final_gain: r.final_gain.clone(),
+            ..Plan::default()
+        }
+    }
+
+    #[test]
+    fn plans_are_checked_before_use() {
+        let p = plan_msg();
+        let r = Reference::from_plan(&p, Some("00ff")).unwrap();
+        assert_eq!(r, reference(Interpolation::QuadraticMidpoints));
+        let e = Reference::from_plan(&p, Some("1234")).unwrap_err();
+        assert!(e.to_string().contains("is for rig \"test\""), "{e}");
+        let mut q = p.clone();
+        q.usable = false;
+        q.status = "iteration limit".into();
+        assert!(Reference::from_plan(&q, None)
+            .unwrap_err()
+            .to_string()
+            .contains("not usable"));
+        let mut q = p;
+        q.scheme = "euler".into();
+        assert!(Reference::from_plan(&q, None).is_err());
     }
 
     #[test]

@@ -218,3 +218,25 @@ fn non_negative(name: &str, v: f64) -> Result<(), String> {
         Err(format!("{name} = {v}: must be >= 0"))
     }
 }
+
+/// FNV-1a 64-bit hash of a rig file's text, as 16 hex digits: how plans name the rig they were
+/// made for (not cryptographic; a plan for another rig file is refused by comparing it).
+pub fn text_hash(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in text.as_bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+#[cfg(test)]
+mod hash_tests {
+    #[test]
+    fn fnv1a_known_answers() {
+        // Published FNV-1a 64 test vectors.
+        assert_eq!(super::text_hash(""), "cbf29ce484222325");
+        assert_eq!(super::text_hash("a"), "af63dc4c8601ec8c");
+        assert_eq!(super::text_hash("foobar"), "85944171f73967e8");
+    }
+}

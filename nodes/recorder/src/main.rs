@@ -9,6 +9,9 @@
 //! | `/<ns>/sim/true_state` | `sensor_msgs/msg/JointState` | `qos::stream()` |
 //! | `/clock` | `rosgraph_msgs/msg/Clock` | `qos::default_profile()`: reliable, volatile, keep-last 10 |
 //! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | `qos::default_profile()` |
+//! | `/<ns>/plan` | `pendulum_msgs/msg/Plan` | `qos::latched()`: reliable, transient-local, keep-last 1 |
+//! | `/<ns>/controller/status` | `pendulum_msgs/msg/ControllerStatus` | `qos::stream()` |
+//! | `/<ns>/controller/command` | `std_msgs/msg/String` | `qos::default_profile()` |
 //!
 //! All are subscriptions. Every subscription is polled with mio (50 ms timeout) on the main
 //! thread and drained on readiness. Each message is stored with log time = wall-clock receive
@@ -24,7 +27,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use pendulum_msgs::{Clock, DiagnosticArray, JointState, RcpCommand, RcpSample, RosMessage, Time};
+use pendulum_msgs::{
+    Clock, ControllerStatus, DiagnosticArray, JointState, Plan, RcpCommand, RcpSample,
+    RosMessage, StringMsg, Time,
+};
 use pendulum_recorder::{BagError, BagWriter, ChannelId, GapTracker};
 use pendulum_ros::args::Args;
 use pendulum_ros::mio1::{Events, Interest, Poll, Token};
@@ -75,6 +81,21 @@ impl Stamped for DiagnosticArray {
     }
 }
 impl Stamped for Clock {
+    fn stamp(&self) -> Option<Time> {
+        None
+    }
+}
+impl Stamped for Plan {
+    fn stamp(&self) -> Option<Time> {
+        Some(self.header.stamp)
+    }
+}
+impl Stamped for ControllerStatus {
+    fn stamp(&self) -> Option<Time> {
+        Some(self.header.stamp)
+    }
+}
+impl Stamped for StringMsg {
     fn stamp(&self) -> Option<Time> {
         None
     }
@@ -198,6 +219,9 @@ fn run() -> anyhow::Result<()> {
         stream::<JointState>(&mut node, &mut w, &topics.true_state(), &s)?,
         stream::<Clock>(&mut node, &mut w, topics::CLOCK, &d)?,
         stream::<DiagnosticArray>(&mut node, &mut w, topics::DIAGNOSTICS, &d)?,
+        stream::<Plan>(&mut node, &mut w, &topics.plan(), &qos::latched())?,
+        stream::<ControllerStatus>(&mut node, &mut w, &topics.controller_status(), &s)?,
+        stream::<StringMsg>(&mut node, &mut w, &topics.controller_command(), &d)?,
     ];
     let mut poll = Poll::new()?;
     for (i, s) in streams.iter_mut().enumerate() {

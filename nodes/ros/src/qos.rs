@@ -34,6 +34,17 @@ pub fn default_profile() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// Latched state, e.g. `/<ns>/plan`: reliable, transient-local, keep-last 1 — a subscriber that
+/// joins late still gets the last sample.
+pub fn latched() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(100)),
+        })
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
 fn duration_yaml(name: &str, d: Option<Duration>) -> String {
     // rosbag2 writes "infinite" as the largest values (Humble's form).
     let (sec, nsec) = match d {

@@ -52,6 +52,22 @@ impl RigTopics {
         self.t("sim/true_state")
     }
 
+    /// `pendulum_msgs/msg/Plan` from the planner, latched ([`crate::qos::latched`]).
+    pub fn plan(&self) -> String {
+        self.t("plan")
+    }
+
+    /// `pendulum_msgs/msg/ControllerStatus` from the swing-up controller, one per step.
+    pub fn controller_status(&self) -> String {
+        self.t("controller/status")
+    }
+
+    /// `std_msgs/msg/String` operator commands to the controller: `start`,
+    /// `start-feedforward`, `stop`, `reset`.
+    pub fn controller_command(&self) -> String {
+        self.t("controller/command")
+    }
+
     /// A node name in the rig's namespace.
     pub fn node(&self, base: &str) -> String {
         self.t(base)

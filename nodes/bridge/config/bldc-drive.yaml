@@ -1,0 +1,31 @@
+# pendulum-bridge configuration: the triple pendulum on a cart driven by the 80 W BLDC through
+# the host-side cart-velocity loop (nodes/bridge/src/drive.rs). Units: SI unless named.
+channels:                        # pendulum_msgs::io::ChannelMap: the rig's wiring
+  cart_encoder: 0                # motor encoder, 100000 counts/m (rig file)
+  link_encoders: [1, 2, 3]
+  link_zero_rad: [-3.141592653589793, 0.0, 0.0]   # powered on hanging at rest
+  cart_zero_m: 0.0
+  accel_dac: 0                   # the controller publishes its acceleration here ...
+  accel_per_volt: 3.0            # ... at 3 (m/s^2)/V
+drive:                           # ... and the bridge turns it into the BLDC duty
+  bldc_channel: 0
+  kp: 0.75                       # duty/(m/s)
+  ki: 22.0                       # duty/m
+  velocity_limit_m_s: 0.0        # 0: the rig's limits.velocity
+  max_tracking_error_m_s: 0.3
+  velocity_filter_hz: 300.0
+  duty_limit: 0.95
+  feedforward:                   # nominal drive model (the host's knowledge)
+    moving_mass_kg: 1.9          # cart 0.8 + rotor 2.4e-5/r^2 = 0.59 + links 0.53
+    bus_voltage_v: 24.0
+    resistance_ohm: 0.6
+    torque_constant_nm_per_a: 0.07
+    pulley_radius_m: 0.006366197723675814   # 20-tooth GT2: 40 mm per rev
+watchdog_ticks: 20               # the unit zeroes and latches its outputs after 20 idle ticks (see below)
+setpoint_timeout_ms: 100.0       # hold a missing controller set-point at most this long
+answer_deadline_fraction: 0.75   # answer a sample with the held set-point after 0.75 Ts
+# watchdog_ticks: 20 ticks is 20 ms at 1 kHz, 10 ms at 2 kHz. With 3 ticks the balance runs on
+# the project's 2-core VMs trip the watchdog now and then: the kernel delivers pty and loopback
+# UDP data in kworker/softirq context, which ordinary load delays by several ms even when the
+# bridge and the unit run SCHED_FIFO (measured: launch-scripts/balance-hil with a 3-tick
+# config). On a lab PC with a real-time kernel 3 ticks is the number to use.
