@@ -28,8 +28,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use pendulum_msgs::{
-    Clock, ControllerStatus, DiagnosticArray, JointState, Plan, RcpCommand, RcpSample,
-    RosMessage, StringMsg, Time,
+    Clock, ControllerStatus, DiagnosticArray, JointState, Plan, RcpCommand, RcpSample, RosMessage,
+    StringMsg, Time,
 };
 use pendulum_recorder::{BagError, BagWriter, ChannelId, GapTracker};
 use pendulum_ros::args::Args;
