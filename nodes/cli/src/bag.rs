@@ -19,11 +19,13 @@ pub const USAGE: &str = "\
   pendulum bag info FILE.mcap
       topics, types, message counts, time span, sequence gaps, metadata
   pendulum bag summary FILE.mcap [--settle S] [--ns NS] [--json OUT.json]
-                       [--check-balance [--max-y M] [--max-theta-deg D]]
+                       [--check-balance [--max-y M] [--max-theta-deg D]] [--check-swingup]
       run summary: duration, gaps, max |y|, max |theta| after S s (default 5), final state,
       loop latency, estimator error; --ns defaults to the namespace found in the file;
       --check-balance fails (exit 1) unless |y| < M (0.05 m) and every |theta_i| < D (1 deg)
-      after S s and no recorded topic has a sequence gap
+      after S s and no recorded topic has a sequence gap; --check-swingup fails unless the
+      recorded swing-up reached balance and held every link within 2 deg of the target for
+      10 s after T with the cart inside +-0.5 m, and no topic has a gap
   pendulum bag plot FILE.mcap OUT.png|OUT.svg [--ns NS]
       cart position, link angles (true solid, estimate dashed) and control u against time";
 
@@ -161,11 +163,12 @@ fn info(args: &[String]) -> Result<(), CliError> {
 }
 
 fn summary_cmd(args: &[String]) -> Result<(), CliError> {
-    let (mut a, pos) = parse(args, 1, "summary", &["check-balance"])?;
+    let (mut a, pos) = parse(args, 1, "summary", &["check-balance", "check-swingup"])?;
     let settle: f64 = a.get("settle", 5.0)?;
     let ns = a.opt("ns");
     let json = a.opt("json");
     let check = a.flag("check-balance");
+    let check_swingup = a.flag("check-swingup");
     let defaults = summary::BalanceLimits::default();
     let limits = summary::BalanceLimits {
         max_y_m: a.get("max-y", defaults.max_y_m)?,
@@ -185,6 +188,26 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
         let text = serde_json::to_string_pretty(&s).context("summary to JSON")?;
         std::fs::write(&out, text + "\n").with_context(|| format!("writing {out}"))?;
         println!("wrote {out}");
+    }
+    if check_swingup {
+        let mut failures = vec![];
+        match &s.swingup {
+            None => failures.push("no plan and controller status recorded".to_string()),
+            Some(w) => failures.extend(w.failure.clone()),
+        }
+        failures.extend(
+            s.sequence_gaps
+                .iter()
+                .filter(|(_, g)| **g > 0)
+                .map(|(t, g)| format!("{t}: {g} sequence gap(s)")),
+        );
+        if !failures.is_empty() {
+            return Err(CliError::Failed(anyhow::anyhow!(
+                "swing-up check FAILED:\n  {}",
+                failures.join("\n  ")
+            )));
+        }
+        println!("swing-up check passed: within 2 deg of the target for 10 s after T, cart inside the rail, no sequence gaps");
     }
     if check {
         let failures = summary::balance_failures(&s, &limits);

@@ -17,8 +17,11 @@
 use std::process::ExitCode;
 
 mod bag;
+mod compare;
 mod linearize;
 mod plan;
+mod scenario;
+mod sweep;
 mod transitions;
 
 /// A failed command: wrong usage (exit 2, usage printed) or a failure (exit 1).
@@ -73,6 +76,8 @@ const COMMANDS: &[Command] = &[
     ("linearize", linearize::USAGE, linearize::run),
     ("plan", plan::USAGE, plan::run),
     ("transitions", transitions::USAGE, transitions::run),
+    ("sweep", sweep::USAGE, sweep::run),
+    ("compare", compare::USAGE, compare::run),
 ];
 
 fn usage() -> String {

@@ -38,7 +38,9 @@ usage: pendulum-controller --rig FILE [options]
   --max-tracking-error R safe stop while tracking when an angle is R rad off the plan (default 0.5)
   --state-timeout-ms MS  safe stop when no joint state came for MS ms of sample time (default 5)
   --ff-lead-periods P    evaluate u* P sample periods ahead (default 1.5: the command acts one
-                         tick after its sample)";
+                         tick after its sample)
+  --exit-after-balance S exit S seconds (sample time) after reaching balance, or 0.5 s after a
+                         safe stop came to rest (default: run until SIGINT)";
 
 const SAMPLES: Token = Token(0);
 const STATES: Token = Token(1);
@@ -65,6 +67,27 @@ struct Swingup {
     plan_at: Option<Instant>,
     state_timeout_s: f64,
     plans_refused: u64,
+    /// Exit this long [s of sample time] after reaching balance, or once stopped at rest.
+    exit_after: Option<f64>,
+    /// Sample time at which the current balance or disarmed safe stop began.
+    settled_since: Option<f64>,
+}
+
+impl Swingup {
+    /// Whether the run is over (with `--exit-after-balance`), given the last decision at `t`.
+    fn finished(&mut self, t: f64, o: &TwoDofOutput) -> bool {
+        let Some(after) = self.exit_after else {
+            return false;
+        };
+        let settled = o.mode == Mode::Balance || (o.mode == Mode::SafeStop && !o.armed);
+        if !settled {
+            self.settled_since = None;
+            return false;
+        }
+        let since = *self.settled_since.get_or_insert(t);
+        let wait = if o.mode == Mode::Balance { after } else { 0.5 };
+        t - since >= wait
+    }
 }
 
 impl Swingup {
@@ -191,6 +214,11 @@ fn run() -> anyhow::Result<()> {
     let max_tracking: f64 = args.get("max-tracking-error", 0.5)?;
     let timeout_ms: f64 = args.get("state-timeout-ms", 5.0)?;
     let lead_periods: f64 = args.get("ff-lead-periods", 1.5)?;
+    let exit_after: Option<f64> = args
+        .opt("exit-after-balance")
+        .map(|s| s.parse())
+        .transpose()
+        .context("--exit-after-balance")?;
     args.finish()?;
     if !(rate > 0.0 && rate <= 2000.0) {
         anyhow::bail!("--rate {rate}: the unit samples at up to 2000 Hz");
@@ -262,6 +290,8 @@ fn run() -> anyhow::Result<()> {
                 plan_at: None,
                 state_timeout_s: timeout_ms * 1e-3,
                 plans_refused: 0,
+                exit_after,
+                settled_since: None,
             })
         }
         other => anyhow::bail!("--mode {other:?}: balance or swingup"),
@@ -304,6 +334,7 @@ fn run() -> anyhow::Result<()> {
     let mut last_state_t: Option<f64> = None;
     let mut answered: u32 = 0;
     let mut reported_fault = false;
+    let mut finished = false;
     let publish =
         |out: ControlOutput, answers: u32, header: &Header, seq: &mut u32| -> anyhow::Result<()> {
             *seq = seq.wrapping_add(1);
@@ -311,7 +342,7 @@ fn run() -> anyhow::Result<()> {
                 .publish(command(&map, out, *seq, answers, header))
                 .map_err(|e| anyhow::anyhow!("publish command: {e}"))
         };
-    while !shutdown.requested() {
+    while !shutdown.requested() && !finished {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
             if e.kind() == std::io::ErrorKind::Interrupted {
                 continue;
@@ -362,6 +393,7 @@ fn run() -> anyhow::Result<()> {
                             if let Some((_, _, status_pub)) = &swingup_io {
                                 let _ = status_pub.publish(status_msg(&js.header, &o, c));
                             }
+                            finished |= s.finished(js.header.stamp.as_secs_f64(), &o);
                             Ok(ControlOutput {
                                 u: o.u,
                                 armed: o.armed,

@@ -240,3 +240,20 @@ mod hash_tests {
         assert_eq!(super::text_hash("foobar"), "85944171f73967e8");
     }
 }
+
+impl Rig {
+    /// A copy with every link's mass, length, centre of mass and inertia scaled by
+    /// 1 + f·(2w − 1), w drawn from `uniform01` (uniform in [0, 1)): a plant that differs from
+    /// the model by up to ±f, for robustness runs. Friction, limits and sensors are kept.
+    pub fn perturbed(&self, f: f64, mut uniform01: impl FnMut() -> f64) -> Rig {
+        let mut p = self.clone();
+        let mut s = || 1.0 + f * (2.0 * uniform01() - 1.0);
+        for l in &mut p.links {
+            l.mass *= s();
+            l.length *= s();
+            l.com *= s();
+            l.inertia *= s();
+        }
+        p
+    }
+}

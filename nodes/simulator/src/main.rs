@@ -28,6 +28,9 @@ usage: pendulum-sim --rig FILE [options]
   --noise COUNTS          std of additive encoder noise [counts] (default 0)
   --seed N                noise seed (default 1)
   --substeps N            RK4 steps per sample (default 2)
+  --param-error F         simulate a plant whose link masses, lengths, centres of mass and
+                          inertias each differ from the rig file by a uniform +-F (default 0)
+  --param-seed N          seed of that draw (default 1)
   --wait-subscribers N    wait for N subscribers of rcp/sample and a command publisher before
                           the first tick (default 2: estimator and recorder)
   --wait-timeout S        give up waiting after S seconds and start anyway (default 20)
@@ -112,6 +115,8 @@ fn run() -> anyhow::Result<()> {
     let noise: f64 = args.get("noise", 0.0)?;
     let seed: u64 = args.get("seed", 1)?;
     let substeps: u32 = args.get("substeps", 2)?;
+    let param_error: f64 = args.get("param-error", 0.0)?;
+    let param_seed: u64 = args.get("param-seed", 1)?;
     let wait_subscribers: usize = args.get("wait-subscribers", 2)?;
     let wait_timeout: f64 = args.get("wait-timeout", 20.0)?;
     let step_timeout: f64 = args.get("step-timeout", 2.0)?;
@@ -120,6 +125,22 @@ fn run() -> anyhow::Result<()> {
     args.finish()?;
 
     let rig = Rig::load(&rig_path)?;
+    if !(0.0..0.5).contains(&param_error) {
+        bail!("--param-error {param_error}: must be in [0, 0.5)");
+    }
+    let rig = if param_error > 0.0 {
+        let mut g = pendulum_sim::rng::SplitMix64::new(param_seed);
+        let p = rig.perturbed(param_error, || g.uniform());
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("perturbed rig: {e}"))?;
+        eprintln!(
+            "pendulum-sim: plant differs from {rig_path} by up to {param_error}: {:?}",
+            p.links
+        );
+        p
+    } else {
+        rig
+    };
     let n = rig.links.len();
     let channels = match &channels_path {
         None => ChannelMap::for_links(n),

@@ -221,6 +221,9 @@ pub struct Summary {
     /// Estimate (`joint_states`) against true state, matched by stamp, per joint; when both
     /// have messages.
     pub estimator_rms_error: Option<BTreeMap<String, RmsError>>,
+    /// Swing-up figures, when the recording has a plan and controller status (criteria:
+    /// within 2° for 10 s after T, cart inside ±0.5 m; see [`crate::compare::swingup_summary`]).
+    pub swingup: Option<crate::compare::SwingupSummary>,
 }
 
 fn max_abs(values: impl Iterator<Item = f64>) -> Option<f64> {
@@ -292,6 +295,7 @@ pub fn summarise(bag: &Bag, ns: Option<&str>, settle_s: f64) -> anyhow::Result<S
         late_commands: None,
         bad_commands: None,
         estimator_rms_error: None,
+        swingup: crate::compare::swingup_summary(bag, 2.0, 10.0, 0.5)?,
     };
 
     if let Some((states, topic)) = run.state() {
@@ -496,6 +500,31 @@ pub fn to_text(s: &Summary) -> String {
             line(format!(
                 "  {n:<8} {:.6}  {:.6}  ({})",
                 r.position, r.velocity, r.matched
+            ));
+        }
+    }
+    if let Some(w) = &s.swingup {
+        line(format!(
+            "swing-up: {} (T = {:.3} s, final mode {}, balanced {:.2} s after T){}",
+            if w.success { "SUCCESS" } else { "FAILED" },
+            w.swing_up_time_s,
+            w.final_mode.as_deref().unwrap_or("-"),
+            w.balanced_for_s,
+            w.failure
+                .as_ref()
+                .map(|f| format!(": {f}"))
+                .unwrap_or_default()
+        ));
+        line(format!(
+            "  max |y| {:.4} m, max |ydot| {:.3} m/s, max |u| {:.2} m/s^2",
+            w.max_abs_y_m, w.max_abs_ydot_m_s, w.max_abs_u
+        ));
+        for (k, e) in &w.tracking_deg {
+            line(format!(
+                "  {k}: tracking rms {:.3} deg, max {:.3} deg; max error after T {:.3} deg",
+                e.rms,
+                e.max,
+                w.max_error_after_t_deg.get(k).copied().unwrap_or(f64::NAN)
             ));
         }
     }
