@@ -230,17 +230,6 @@ pub fn text_hash(text: &str) -> String {
     format!("{h:016x}")
 }
 
-#[cfg(test)]
-mod hash_tests {
-    #[test]
-    fn fnv1a_known_answers() {
-        // Published FNV-1a 64 test vectors.
-        assert_eq!(super::text_hash(""), "cbf29ce484222325");
-        assert_eq!(super::text_hash("a"), "af63dc4c8601ec8c");
-        assert_eq!(super::text_hash("foobar"), "85944171f73967e8");
-    }
-}
-
 impl Rig {
     /// A copy with every link's mass, length, centre of mass and inertia scaled by
     /// 1 + f·(2w − 1), w drawn from `uniform01` (uniform in [0, 1)): a plant that differs from
@@ -255,5 +244,16 @@ impl Rig {
             l.inertia *= s();
         }
         p
+    }
+}
+
+#[cfg(test)]
+mod hash_tests {
+    #[test]
+    fn fnv1a_known_answers() {
+        // Published FNV-1a 64 test vectors.
+        assert_eq!(super::text_hash(""), "cbf29ce484222325");
+        assert_eq!(super::text_hash("a"), "af63dc4c8601ec8c");
+        assert_eq!(super::text_hash("foobar"), "85944171f73967e8");
     }
 }
