@@ -69,7 +69,13 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let tol: f64 = a.get("tolerance-deg", 2.0)?;
     let json = a.opt("json");
     a.finish()?;
-    if !(0.0..0.5).contains(&f) || !(angle >= 0.0) || !(noise >= 0.0) || runs == 0 {
+    if !(0.0..0.5).contains(&f)
+        || angle.is_nan()
+        || angle < 0.0
+        || noise.is_nan()
+        || noise < 0.0
+        || runs == 0
+    {
         return Err(CliError::usage(
             "--param-error must be in [0, 0.5), --angle-error-deg and --noise >= 0, --runs > 0",
             USAGE,
