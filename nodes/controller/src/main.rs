@@ -156,7 +156,7 @@ impl Swingup {
 
 enum Law {
     Balance(LqBalance),
-    Swingup(Swingup),
+    Swingup(Box<Swingup>),
 }
 
 /// The cart position and velocity from the cart encoder of the samples, for braking when the
@@ -281,7 +281,7 @@ fn run() -> anyhow::Result<()> {
                 rig.name,
                 rig::text_hash(&rig_text)
             );
-            Law::Swingup(Swingup {
+            Law::Swingup(Box::new(Swingup {
                 ctrl: None,
                 limits,
                 rig_hash: rig::text_hash(&rig_text),
@@ -292,7 +292,7 @@ fn run() -> anyhow::Result<()> {
                 plans_refused: 0,
                 exit_after,
                 settled_since: None,
-            })
+            }))
         }
         other => anyhow::bail!("--mode {other:?}: balance or swingup"),
     };
