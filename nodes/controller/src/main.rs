@@ -155,7 +155,7 @@ impl Swingup {
 }
 
 enum Law {
-    Balance(LqBalance),
+    Balance(Box<LqBalance>),
     Swingup(Box<Swingup>),
 }
 
@@ -263,7 +263,7 @@ fn run() -> anyhow::Result<()> {
                     .collect::<Vec<_>>(),
                 ctrl.riccati_residual()
             );
-            Law::Balance(ctrl)
+            Law::Balance(Box::new(ctrl))
         }
         "swingup" => {
             let autostart = match autostart.as_deref() {
