@@ -64,7 +64,7 @@ fn main() {
     );
     for (i, h) in res.history.iter().enumerate() {
         println!(
-            "{i:3} f={:.6} pr={:.2e} du={:.2e} a={:.3} |p|={:.2e} nu={:.1e} qp={} el={} ex={}",
+            "{i:3} f={:.6} pr={:.2e} du={:.2e} a={:.3} |p|={:.2e} nu={:.1e} qp={} el={} ex={} d={:.1e}",
             h.objective,
             h.primal,
             h.dual,
@@ -73,7 +73,8 @@ fn main() {
             h.penalty,
             h.qp_iterations,
             h.elastic,
-            h.exact
+            h.exact,
+            h.delta
         );
     }
     println!(

@@ -18,22 +18,58 @@
 //!    predicted directional derivative), ν ≥ 1.1‖λ‖∞; one second-order correction when
 //!    the full step is rejected and the constraints are nearly satisfied (Maratos effect).
 //!
-//! Exact-Hessian steps: before step 2, the QP with the *exact* Lagrangian Hessian in the
-//! augmented form `P = H + ρJᵀJ + ρΣ_active e_ieᵢᵀ` (the same solution on the linearised
-//! constraints and the bounds active in the last QP; convex when the reduced Hessian is)
-//! is tried; its full step (or its second-order correction) is taken if it passes the
-//! merit test, else the convexified QP is used. Far from a solution the exact step is
-//! usually rejected; near one it gives the fast local convergence (measured: dual
-//! residual 5e-5 → 5e-9 → 1e-9 in two steps on the single-pendulum swing-up), which the
-//! convexified Hessian alone does not.
+//! Exact-Hessian steps (when the problem supplies the exact Hessian): the Hessian is
+//! evaluated at least-squares multipliers `λ = argmin ‖∇f + Jᵀλ‖` (active bounds
+//! absorbing their residual) rather than the last QP's, which breaks the feedback
+//! regularisation → large QP multipliers → larger indefinite Hessian. Inertia correction
+//! as in IPOPT: the smallest δ of the schedule 0, 1e-4·100^k (or last δ/3·8^k) for which
+//! the KKT matrix `[H + δI, Jᵀ; J, −εI]` (active bounds as a large diagonal) has inertia
+//! (n, m), i.e. the reduced Hessian is positive definite (LDLᵀ by clarabel's QDLDL).
+//! Clarabel needs a convex P, so the QP uses `P = H + δI + ρ(JᵀJ + Σ_active e_ieᵢᵀ)`
+//! (same solution on the linearised constraints; positive definite for ρ large enough,
+//! checked by LDLᵀ; ρ ≤ 100·[`SqpOptions::augmented_rho`], past that δ grows). The step
+//! is line-searched on the ℓ1 merit with the second-order correction, and the
+//! multipliers move with the step, λ ← λ + α(λ_QP − λ). Without an exact Hessian (or if
+//! no δ works) the problem's convexified Hessian is used as before. Measured (triple
+//! swing-up, R = 0.1, HS 30, from the smooth guess): 50 iterations, 0.8 s, against 382
+//! iterations with the convexified Hessian.
 //!
 //! Never panics on bad data: non-finite values, QP failures and an exhausted line search
 //! are reported as [`SqpStatus`].
 
 use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+
+/// First δ of the inertia correction.
+const DELTA_0: f64 = 1e-4;
+/// Smallest remembered δ.
+const DELTA_MIN: f64 = 1e-20;
+/// Largest growth of the augmented-Lagrangian ρ over [`SqpOptions::augmented_rho`].
+const RHO_GROWTH: f64 = 1e2;
+/// Largest δ before the exact Hessian is given up for the iteration.
+const DELTA_MAX: f64 = 1e10;
+
+/// Number of positive pivots of an LDLᵀ (no regularisation) of the upper-triangular
+/// `a`, or None if it fails or has a zero or non-finite pivot. `perm` caches the ordering.
+fn positive_count(a: &CscMatrix<f64>, perm: &mut Option<Vec<usize>>) -> Option<usize> {
+    let mut b = QDLDLSettingsBuilder::default();
+    b.regularize_enable(false);
+    if let Some(p) = perm.as_ref() {
+        b.perm(p.clone());
+    }
+    let settings = b.build().ok()?;
+    let f = QDLDLFactorisation::new(a, Some(settings)).ok()?;
+    if perm.is_none() {
+        *perm = Some(f.perm.clone());
+    }
+    if f.D.iter().any(|d| !d.is_finite() || *d == 0.0) {
+        return None;
+    }
+    Some(f.D.iter().filter(|d| **d > 0.0).count())
+}
 
 /// A smooth NLP `min f(z) s.t. c(z) = 0, lo ≤ z ≤ hi` with sparse derivatives.
 pub trait Nlp {
@@ -97,8 +133,8 @@ pub struct SqpOptions {
     pub min_step: f64,
     /// Interior-point iteration limit of each QP.
     pub qp_max_iter: u32,
-    /// ρ of the augmented-Lagrangian QP `P = H_exact + ρJᵀJ` tried first each iteration
-    /// (0 disables it and uses the convexified Hessian only).
+    /// Initial ρ of the augmented exact-Hessian QP `P = H_exact + δI + ρJᵀJ` (0 disables
+    /// exact-Hessian steps and uses the convexified Hessian only).
     pub augmented_rho: f64,
 }
 
@@ -188,6 +224,8 @@ pub struct IterLog {
     pub elastic: bool,
     /// The step came from the exact-Hessian (augmented) QP.
     pub exact: bool,
+    /// δ of the inertia correction of the exact Hessian (0: none needed).
+    pub delta: f64,
 }
 
 /// Result of [`solve`].
@@ -278,6 +316,7 @@ fn l1_norm(v: &[f64]) -> f64 {
 }
 
 /// The QP at one iterate, in the free variables.
+#[derive(Clone, Copy)]
 struct QpData<'a> {
     limit: &'a [f64],
     free: &'a [usize],
@@ -296,6 +335,211 @@ struct QpData<'a> {
     /// Variables whose bound was active in the last QP: (variable, bound value).
     active: &'a [(usize, f64)],
     jrows: &'a [Vec<usize>],
+    /// A precomputed objective (P upper triangle and q, in the free variables) that
+    /// replaces the one built from `hess` and `aug` (the inertia-corrected exact Hessian).
+    pq: Option<&'a (CscMatrix<f64>, Vec<f64>)>,
+}
+
+/// Fixed sparsity of the inertia-corrected QP Hessian in the free variables,
+/// `P = H + δI + ρ(JᵀJ + Σ_active e_ie_iᵀ)`, assembled once per solve.
+struct PStructure {
+    asm: Assembly,
+    /// hpat index of each kept Hessian triplet (both ends free), in triplet order.
+    hess_idx: Vec<usize>,
+    /// Unique free Jacobian entries: (row, free column) and the jpat indices summed.
+    jentries: Vec<(usize, usize, Vec<usize>)>,
+    /// Pairs (entry a, entry b) of one row (a ≤ b) whose product enters JᵀJ.
+    pairs: Vec<(usize, usize)>,
+    nf: usize,
+    /// AMD ordering found at the first factorisation (the pattern never changes).
+    perm: Option<Vec<usize>>,
+    /// KKT matrix `[H + δI, Jᵀ; J, −εI]` (upper triangle): hess triplets, then the free
+    /// Jacobian entries, then the nf + m diagonal.
+    kkt: Assembly,
+    kkt_perm: Option<Vec<usize>>,
+    m: usize,
+}
+
+impl PStructure {
+    fn new(
+        nf: usize,
+        m: usize,
+        pos: &[Option<usize>],
+        hpat: &[(usize, usize)],
+        jpat: &[(usize, usize)],
+    ) -> Self {
+        let mut trip = Vec::new();
+        let mut hess_idx = Vec::new();
+        for (k, &(r, c)) in hpat.iter().enumerate() {
+            if let (Some(a), Some(b)) = (pos[r], pos[c]) {
+                trip.push((a.min(b), a.max(b)));
+                hess_idx.push(k);
+            }
+        }
+        let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); m];
+        for (k, &(r, c)) in jpat.iter().enumerate() {
+            if let Some(pc) = pos[c] {
+                by_row[r].push((pc, k));
+            }
+        }
+        let mut jentries: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+        let mut pairs = Vec::new();
+        for (r, row) in by_row.iter_mut().enumerate() {
+            row.sort_unstable();
+            let first = jentries.len();
+            for &(pc, k) in row.iter() {
+                let n_row = jentries.len() - first;
+                match jentries.last_mut() {
+                    Some(e) if n_row > 0 && e.1 == pc => e.2.push(k),
+                    _ => jentries.push((r, pc, vec![k])),
+                }
+            }
+            for a in first..jentries.len() {
+                for b in a..jentries.len() {
+                    let (pa, pb) = (jentries[a].1, jentries[b].1);
+                    trip.push((pa.min(pb), pa.max(pb)));
+                    pairs.push((a, b));
+                }
+            }
+        }
+        for i in 0..nf {
+            trip.push((i, i));
+        }
+        let mut ktrip: Vec<(usize, usize)> = hess_idx
+            .iter()
+            .map(|&k| {
+                let (a, b) = (pos[hpat[k].0].unwrap_or(0), pos[hpat[k].1].unwrap_or(0));
+                (a.min(b), a.max(b))
+            })
+            .collect();
+        ktrip.extend(jentries.iter().map(|e| (e.1, nf + e.0)));
+        ktrip.extend((0..nf + m).map(|i| (i, i)));
+        Self {
+            kkt: Assembly::new(nf + m, nf + m, &ktrip),
+            kkt_perm: None,
+            m,
+            asm: Assembly::new(nf, nf, &trip),
+            hess_idx,
+            jentries,
+            pairs,
+            nf,
+            perm: None,
+        }
+    }
+
+    /// P and q of the augmented exact-Hessian QP for a given δ.
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        &self,
+        hess: &[f64],
+        jac: &[f64],
+        grad: &[f64],
+        c: &[f64],
+        z: &[f64],
+        free: &[usize],
+        active: &[(usize, f64)],
+        pos: &[Option<usize>],
+        rho: f64,
+        delta: f64,
+    ) -> (CscMatrix<f64>, Vec<f64>) {
+        let jv: Vec<f64> = self
+            .jentries
+            .iter()
+            .map(|e| e.2.iter().map(|&k| jac[k]).sum())
+            .collect();
+        let mut vals = Vec::with_capacity(self.hess_idx.len() + self.pairs.len() + self.nf);
+        vals.extend(self.hess_idx.iter().map(|&k| hess[k]));
+        vals.extend(self.pairs.iter().map(|&(a, b)| rho * jv[a] * jv[b]));
+        let mut diag = vec![delta; self.nf];
+        let mut q: Vec<f64> = free.iter().map(|&i| grad[i]).collect();
+        for (e, &(r, pc, _)) in self.jentries.iter().enumerate() {
+            q[pc] += rho * c[r] * jv[e];
+        }
+        for &(i, bound) in active {
+            if let Some(pi) = pos[i] {
+                diag[pi] += rho;
+                q[pi] -= rho * (bound - z[i]);
+            }
+        }
+        vals.extend(diag);
+        (self.asm.matrix(&vals), q)
+    }
+
+    /// Whether the upper-triangular `p` is positive definite (LDLᵀ without
+    /// regularisation, all pivots positive).
+    fn positive_definite(&mut self, p: &CscMatrix<f64>) -> bool {
+        let n = self.nf;
+        positive_count(p, &mut self.perm).is_some_and(|k| k == n)
+    }
+
+    /// Solves `[I, Jᵀ; J, −εI] [x; λ] = rhs` (rhs = [−(∇f + μ); 0]) for the least-squares
+    /// multipliers λ; None if the factorisation fails.
+    fn least_squares_multipliers(
+        &mut self,
+        jac: &[f64],
+        active: &[(usize, f64)],
+        pos: &[Option<usize>],
+        rhs: &mut [f64],
+    ) -> Option<Vec<f64>> {
+        let mut vals = vec![0.0; self.hess_idx.len()];
+        vals.extend(
+            self.jentries
+                .iter()
+                .map(|e| e.2.iter().map(|&k| jac[k]).sum::<f64>()),
+        );
+        let mut diag = vec![1.0; self.nf];
+        for &(i, _) in active {
+            if let Some(pi) = pos[i] {
+                diag[pi] = 1e-8; // an active bound absorbs its residual (its multiplier)
+            }
+        }
+        vals.extend(diag);
+        vals.extend(std::iter::repeat_n(-1e-10, self.m));
+        let k = self.kkt.matrix(&vals);
+        let mut b = QDLDLSettingsBuilder::default();
+        b.regularize_enable(false);
+        if let Some(p) = self.kkt_perm.as_ref() {
+            b.perm(p.clone());
+        }
+        let settings = b.build().ok()?;
+        let mut f = QDLDLFactorisation::new(&k, Some(settings)).ok()?;
+        f.solve(rhs);
+        let l = rhs[self.nf..].to_vec();
+        l.iter().all(|v| v.is_finite()).then_some(l)
+    }
+
+    /// Whether the reduced Hessian of `H + δI` on the null space of J and of the active
+    /// bounds is positive definite: the KKT matrix `[H + δI + κΣ_active, Jᵀ; J, −εI]` has
+    /// inertia (nf, m) (IPOPT's test; κ = 1e8 stands for the active bounds' rows).
+    #[allow(clippy::too_many_arguments)]
+    fn reduced_positive_definite(
+        &mut self,
+        hess: &[f64],
+        jac: &[f64],
+        active: &[(usize, f64)],
+        pos: &[Option<usize>],
+        delta: f64,
+    ) -> bool {
+        let mut vals =
+            Vec::with_capacity(self.hess_idx.len() + self.jentries.len() + self.nf + self.m);
+        vals.extend(self.hess_idx.iter().map(|&k| hess[k]));
+        vals.extend(
+            self.jentries
+                .iter()
+                .map(|e| e.2.iter().map(|&k| jac[k]).sum::<f64>()),
+        );
+        let mut diag = vec![delta; self.nf];
+        for &(i, _) in active {
+            if let Some(pi) = pos[i] {
+                diag[pi] += 1e8;
+            }
+        }
+        vals.extend(diag);
+        vals.extend(std::iter::repeat_n(-1e-9, self.m));
+        let k = self.kkt.matrix(&vals);
+        let n = self.nf;
+        positive_count(&k, &mut self.kkt_perm).is_some_and(|c| c == n)
+    }
 }
 
 /// Solution of one QP.
@@ -320,6 +564,24 @@ fn solve_qp(d: &QpData, elastic: Option<f64>, opts: &SqpOptions) -> QpOutcome {
     let m = d.c.len();
     let ns = if elastic.is_some() { 2 * m } else { 0 };
     let nv = nf + ns;
+    let (pm, mut q) = match d.pq {
+        Some((p, q)) if ns == 0 => (p.clone(), q.clone()),
+        Some((p, q)) => {
+            let mut colptr = p.colptr.clone();
+            let last = *colptr.last().unwrap_or(&0);
+            colptr.extend(std::iter::repeat_n(last, ns));
+            (
+                CscMatrix::new(nv, nv, colptr, p.rowval.clone(), p.nzval.clone()),
+                q.clone(),
+            )
+        }
+        None => objective_terms(d, nv),
+    };
+    qp_with_objective(d, elastic, opts, pm, &mut q)
+}
+
+/// P (upper triangle, nv × nv) and q of the QP from `hess` and the augmented terms.
+fn objective_terms(d: &QpData, nv: usize) -> (CscMatrix<f64>, Vec<f64>) {
     // P (upper triangle) in free variables
     let mut ptrip = Vec::with_capacity(d.hpat.len());
     let mut pvals = Vec::with_capacity(d.hpat.len());
@@ -368,7 +630,20 @@ fn solve_qp(d: &QpData, elastic: Option<f64>, opts: &SqpOptions) -> QpOutcome {
             }
         }
     }
-    let pm = Assembly::new(nv, nv, &ptrip).matrix(&pvals);
+    (Assembly::new(nv, nv, &ptrip).matrix(&pvals), q)
+}
+
+fn qp_with_objective(
+    d: &QpData,
+    elastic: Option<f64>,
+    opts: &SqpOptions,
+    pm: CscMatrix<f64>,
+    q: &mut Vec<f64>,
+) -> QpOutcome {
+    let nf = d.free.len();
+    let m = d.c.len();
+    let ns = if elastic.is_some() { 2 * m } else { 0 };
+    let nv = nf + ns;
     let curvature = {
         // pᵀPp of the solution, to reject saddle steps of a non-convex P
         let pm2 = &pm;
@@ -447,7 +722,7 @@ fn solve_qp(d: &QpData, elastic: Option<f64>, opts: &SqpOptions) -> QpOutcome {
         Ok(s) => s,
         Err(e) => return QpOutcome::Failed(format!("settings: {e}")),
     };
-    let mut solver = match DefaultSolver::new(&pm, &q, &am, &b, &cones, settings) {
+    let mut solver = match DefaultSolver::new(&pm, q, &am, &b, &cones, settings) {
         Ok(s) => s,
         Err(e) => return QpOutcome::Failed(format!("setup: {e}")),
     };
@@ -557,6 +832,10 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
 
     let mut last_mu_lo = vec![0.0; n];
     let mut last_mu_hi = vec![0.0; n];
+    let mut last_mu = vec![0.0; n];
+    let mut pstruct = PStructure::new(free.len(), m, &pos, &hpat, &jpat);
+    let mut last_delta = 0.0f64;
+    let mut rho_aug = opts.augmented_rho;
 
     nlp.constraints(&z, &mut c);
     let mut f = nlp.objective(&z);
@@ -602,7 +881,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
     }
 
     for it in 0..opts.max_iter {
-        let want_exact = opts.augmented_rho > 0.0 && !elastic_next;
+        let want_exact = opts.augmented_rho > 0.0;
         let have_exact = nlp.derivatives(
             &z,
             &lambda,
@@ -628,6 +907,25 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 history,
             );
         }
+        // Least-squares multipliers λ = argmin ‖∇f + μ + Jᵀλ‖ (μ of the last QP) for the
+        // Hessian: independent of the last QP's regularisation, which otherwise feeds back
+        // (large δ → large QP multipliers → larger indefinite Hessian → larger δ).
+        if have_exact && it > 0 {
+            let mut rhs: Vec<f64> = free.iter().map(|&i| -grad[i]).collect();
+            rhs.extend(std::iter::repeat_n(0.0, m));
+            let ls = pstruct.least_squares_multipliers(&jac, &active, &pos, &mut rhs);
+            if let Some(l) = ls {
+                lambda = l;
+                nlp.derivatives(
+                    &z,
+                    &lambda,
+                    &mut grad,
+                    &mut jac,
+                    &mut hess,
+                    Some(&mut hess_exact),
+                );
+            }
+        }
         let limit: Vec<f64> = (0..n).map(|i| nlp.step_limit(&z, i)).collect();
         let active_prev = active.clone();
         let data = QpData {
@@ -646,61 +944,96 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             aug: 0.0,
             active: &active_prev,
             jrows: &jrows,
+            pq: None,
         };
         let mut qp_it = 0u32;
         let c1 = l1_norm(&c);
-        let mut elastic = elastic_next;
+        // With the exact Hessian the regular QP is tried first every iteration
+        // (restoration only when needed); otherwise restoration continues until the
+        // linearised constraints are consistent again.
+        let mut elastic = elastic_next && !have_exact;
         let mut sol = None;
-        let c1_now = c1;
         let mut exact_used = false;
-        let mut exact_step: Option<(Vec<f64>, f64, Vec<f64>, f64)> = None;
+        let mut pq_exact: Option<(CscMatrix<f64>, Vec<f64>)> = None;
         if have_exact {
-            let de = QpData {
-                hess: &hess_exact,
-                aug: opts.augmented_rho,
-                ..data
-            };
-            let out = solve_qp(&de, None, opts);
-            if let QpOutcome::Solved(s) = out {
-                qp_it += s.iterations;
-                let gp: f64 = grad.iter().zip(&s.p).map(|(a, b)| a * b).sum();
-                let nu_t = (1.1 * inf_norm(&s.lambda) + 1e-3).max(0.5 * nu);
-                let dphi = gp - nu_t * (c1_now - s.lin_infeas);
-                if dphi < 0.0 {
-                    // take it only if the full step passes the merit test
-                    let zt: Vec<f64> = (0..n)
-                        .map(|i| (z[i] + s.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i])))
-                        .collect();
-                    nlp.constraints(&zt, &mut c_trial);
-                    let ft = nlp.objective(&zt);
-                    let phi = ft + nu_t * l1_norm(&c_trial);
-                    if phi.is_finite() && phi <= f + nu_t * c1_now + opts.armijo * dphi {
-                        exact_step = Some((zt, ft, c_trial.clone(), nu_t));
-                        sol = Some(s);
-                        exact_used = true;
+            // Inertia correction (IPOPT-style): the smallest δ of the schedule for which
+            // P = H + δI + ρ(JᵀJ + Σ_active) is positive definite; δ is remembered.
+            let mut delta = 0.0;
+            let mut trials = 0;
+            let mut ok = false;
+            loop {
+                if pstruct.reduced_positive_definite(&hess_exact, &jac, &active_prev, &pos, delta) {
+                    ok = true;
+                    last_delta = delta;
+                    break;
+                }
+                trials += 1;
+                delta = if delta == 0.0 {
+                    if last_delta == 0.0 {
+                        DELTA_0
                     } else {
-                        // second-order correction: same QP with c(z+p) − Jp
-                        let mut c_soc = c_trial.clone();
-                        for (k, &(r, cc)) in jpat.iter().enumerate() {
-                            c_soc[r] -= jac[k] * s.p[cc];
-                        }
-                        let d2 = QpData { c: &c_soc, ..de };
-                        if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
-                            qp_it += s2.iterations;
-                            let zs: Vec<f64> = (0..n)
-                                .map(|i| (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i])))
-                                .collect();
-                            let mut cs = vec![0.0; m];
-                            nlp.constraints(&zs, &mut cs);
-                            let fs = nlp.objective(&zs);
-                            let phis = fs + nu_t * l1_norm(&cs);
-                            if phis.is_finite() && phis <= f + nu_t * c1_now + opts.armijo * dphi {
-                                exact_step = Some((zs, fs, cs, nu_t));
-                                sol = Some(s);
-                                exact_used = true;
-                            }
+                        (last_delta / 3.0).max(DELTA_MIN)
+                    }
+                } else if last_delta == 0.0 {
+                    100.0 * delta
+                } else {
+                    8.0 * delta
+                };
+                if delta > DELTA_MAX || trials > 40 {
+                    break;
+                }
+            }
+            // ρ of the augmented term: raised until P is positive definite (Finsler),
+            // lowered again when it is not needed.
+            if ok {
+                // ρ ≤ ρ₀·10³ keeps the QP well conditioned; past that, δ grows instead.
+                rho_aug = (rho_aug / 10.0).max(opts.augmented_rho);
+                for _ in 0..12 {
+                    let (pm, q) = pstruct.build(
+                        &hess_exact,
+                        &jac,
+                        &grad,
+                        &c,
+                        &z,
+                        &free,
+                        &active_prev,
+                        &pos,
+                        rho_aug,
+                        delta,
+                    );
+                    if pstruct.positive_definite(&pm) {
+                        pq_exact = Some((pm, q));
+                        last_delta = delta;
+                        break;
+                    }
+                    if rho_aug < RHO_GROWTH * opts.augmented_rho {
+                        rho_aug *= 10.0;
+                    } else {
+                        delta = (8.0 * delta).max(DELTA_0);
+                        if delta > DELTA_MAX {
+                            break;
                         }
                     }
+                }
+            }
+            let rho = rho_aug;
+            if let Some(pq) = &pq_exact {
+                let de = QpData {
+                    aug: rho,
+                    pq: Some(pq),
+                    ..data
+                };
+                match solve_qp(&de, None, opts) {
+                    QpOutcome::Solved(s) => {
+                        qp_it += s.iterations;
+                        sol = Some(s);
+                        exact_used = true;
+                    }
+                    QpOutcome::Infeasible(k) => {
+                        qp_it += k;
+                        elastic = true;
+                    }
+                    QpOutcome::Failed(_) => {}
                 }
             }
         }
@@ -721,7 +1054,15 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         if elastic {
             elastic_nu = elastic_nu.max(nu);
             loop {
-                match solve_qp(&data, Some(elastic_nu), opts) {
+                let de = match &pq_exact {
+                    Some(pq) => QpData {
+                        aug: rho_aug,
+                        pq: Some(pq),
+                        ..data
+                    },
+                    None => data,
+                };
+                match solve_qp(&de, Some(elastic_nu), opts) {
                     QpOutcome::Solved(s) => {
                         qp_it += s.iterations;
                         // Steering: raise ν while the linearised infeasibility is not reduced.
@@ -801,6 +1142,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             );
         };
         qp_total += qp_it as u64;
+        last_mu.clone_from(&sol.mu);
         last_mu_lo.clone_from(&sol.mu_lo);
         last_mu_hi.clone_from(&sol.mu_hi);
         active.clear();
@@ -844,6 +1186,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             qp_iterations: qp_it,
             elastic,
             exact: exact_used,
+            delta: last_delta,
         };
         if primal <= opts.tol_primal && dual_res <= opts.tol_dual {
             history.push(log);
@@ -912,16 +1255,6 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         if !elastic {
             elastic_nu = opts.merit_penalty.max(nu);
         }
-        if let Some((zt, ft, ct, nu_t)) = exact_step {
-            z = zt;
-            f = ft;
-            c = ct;
-            nu = nu_t;
-            log.step = 1.0;
-            history.push(log);
-            lambda = sol.lambda;
-            continue;
-        }
         let gp: f64 = grad.iter().zip(&sol.p).map(|(a, b)| a * b).sum();
         let dphi = gp - nu * (c1 - sol.lin_infeas);
         let phi0 = f + nu * c1;
@@ -950,7 +1283,29 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 for (k, &(r, cc)) in jpat.iter().enumerate() {
                     c_soc[r] -= jac[k] * sol.p[cc];
                 }
-                let d2 = QpData { c: &c_soc, ..data };
+                let pq_soc = exact_used.then(|| {
+                    pstruct.build(
+                        &hess_exact,
+                        &jac,
+                        &grad,
+                        &c_soc,
+                        &z,
+                        &free,
+                        &active_prev,
+                        &pos,
+                        rho_aug,
+                        last_delta,
+                    )
+                });
+                let d2 = match &pq_soc {
+                    Some(pq) => QpData {
+                        c: &c_soc,
+                        aug: rho_aug,
+                        pq: Some(pq),
+                        ..data
+                    },
+                    None => QpData { c: &c_soc, ..data },
+                };
                 if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
                     qp_total += s2.iterations as u64;
                     let mut zs = vec![0.0; n];
@@ -988,7 +1343,18 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         }
         log.step = alpha;
         history.push(log);
-        lambda = sol.lambda;
+        // Only bounds the accepted point actually sits on stay active for the next QP's
+        // augmented term (a shortened step leaves the others).
+        active.retain(|&(i, b)| (z[i] - b).abs() <= 1e-9 * (1.0 + b.abs()));
+        // Multipliers move with the step (λ ← λ + α(λ_QP − λ)).
+        // (the convexified path takes the QP multipliers as they are).
+        if exact_used {
+            for (l, s) in lambda.iter_mut().zip(&sol.lambda) {
+                *l += alpha * (s - *l);
+            }
+        } else {
+            lambda = sol.lambda;
+        }
     }
     let it = opts.max_iter;
     finish(
