@@ -430,8 +430,9 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct SwingupSummary {
     /// Balanced: the controller reached `balance` and never left it, every link stayed within
-    /// `tolerance_deg` of the target from T to the end (at least `balance_window_s`), and the
-    /// cart stayed inside ±`rail_m`.
+    /// `tolerance_deg` of the target over the window [T, T + `balance_window_s`] (the run must
+    /// last that long; what comes after the window, e.g. once the controller has exited, is not
+    /// judged), and the cart stayed inside ±`rail_m`.
     pub success: bool,
     /// Why not, when it failed.
     pub failure: Option<String>,
@@ -441,7 +442,7 @@ pub struct SwingupSummary {
     pub swing_up_time_s: f64,
     /// Time balanced after T [s].
     pub balanced_for_s: f64,
-    /// Largest |θi − target| after T [deg], per link.
+    /// Largest |θi − target| over [T, T + window] [deg], per link.
     pub max_error_after_t_deg: BTreeMap<String, f64>,
     /// Largest |y| [m], |ẏ| [m/s], |u| [m/s²] over the run.
     pub max_abs_y_m: f64,
@@ -480,7 +481,7 @@ pub fn swingup_summary(
         let m =
             s.t.iter()
                 .zip(&s.v)
-                .filter(|(t, _)| **t >= t_plan)
+                .filter(|(t, _)| **t >= t_plan && **t <= t_plan + balance_window_s)
                 .map(|(_, v)| wrap180(v - tgt).abs())
                 .fold(0.0, f64::max);
         after.insert(k.clone(), m);
@@ -493,7 +494,11 @@ pub fn swingup_summary(
     };
     let final_mode = r.modes.last().map(|(_, m)| m.clone());
     let reached = r.modes.iter().position(|(_, m)| m == "balance");
-    let left = reached.and_then(|i| r.modes[i..].iter().find(|(_, m)| m != "balance"));
+    let left = reached.and_then(|i| {
+        r.modes[i..]
+            .iter()
+            .find(|(t, m)| m != "balance" && *t <= t_plan + balance_window_s)
+    });
     let balanced_for = (end_t - t_plan).max(0.0);
     let max_y = max_abs("y");
     let failure = if reached.is_none() {

@@ -23,11 +23,15 @@ pub struct VerifyOptions {
 }
 
 impl Default for VerifyOptions {
-    /// Window 0.5 s, tolerance 1e-3.
+    /// Window 0.5 s, tolerance 0.05 (rad, rad/s, m, m/s). The error in the window is the
+    /// collocation error amplified by the unstable plant, and what matters is whether the
+    /// feedback can absorb it: measured, the double pendulum's 30-interval plan (error 0.041)
+    /// swings up under the 2-DOF controller in closed loop while its feedforward-only replay
+    /// departs at 2.1 s; a 60-interval triple plan has 0.058, a 100-interval one 0.0084.
     fn default() -> Self {
         Self {
             window: 0.5,
-            tolerance: 1e-3,
+            tolerance: 0.05,
         }
     }
 }
