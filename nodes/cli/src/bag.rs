@@ -19,13 +19,14 @@ pub const USAGE: &str = "\
   pendulum bag info FILE.mcap
       topics, types, message counts, time span, sequence gaps, metadata
   pendulum bag summary FILE.mcap [--settle S] [--ns NS] [--json OUT.json]
-                       [--check-balance [--max-y M] [--max-theta-deg D]] [--check-swingup]
+                       [--check-balance [--max-y M] [--max-theta-deg D]]
+                       [--check-swingup [--balance-window S]]
       run summary: duration, gaps, max |y|, max |theta| after S s (default 5), final state,
       loop latency, estimator error; --ns defaults to the namespace found in the file;
       --check-balance fails (exit 1) unless |y| < M (0.05 m) and every |theta_i| < D (1 deg)
       after S s and no recorded topic has a sequence gap; --check-swingup fails unless the
       recorded swing-up reached balance and held every link within 2 deg of the target for
-      10 s after T with the cart inside +-0.5 m, and no topic has a gap
+      S s (default 10) after T with the cart inside +-0.5 m, and no topic has a gap
   pendulum bag plot FILE.mcap OUT.png|OUT.svg [--ns NS]
       cart position, link angles (true solid, estimate dashed) and control u against time";
 
@@ -169,6 +170,7 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
     let json = a.opt("json");
     let check = a.flag("check-balance");
     let check_swingup = a.flag("check-swingup");
+    let window: f64 = a.get("balance-window", 10.0)?;
     let defaults = summary::BalanceLimits::default();
     let limits = summary::BalanceLimits {
         max_y_m: a.get("max-y", defaults.max_y_m)?,
@@ -182,7 +184,7 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
         ));
     }
     let bag = load(&pos[0])?;
-    let s = summary::summarise(&bag, ns.as_deref(), settle)?;
+    let s = summary::summarise_with(&bag, ns.as_deref(), settle, window)?;
     print!("{}", summary::to_text(&s));
     if let Some(out) = json {
         let text = serde_json::to_string_pretty(&s).context("summary to JSON")?;
@@ -207,7 +209,7 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
                 failures.join("\n  ")
             )));
         }
-        println!("swing-up check passed: within 2 deg of the target for 10 s after T, cart inside the rail, no sequence gaps");
+        println!("swing-up check passed: within 2 deg of the target for {window} s after T, cart inside the rail, no sequence gaps");
     }
     if check {
         let failures = summary::balance_failures(&s, &limits);

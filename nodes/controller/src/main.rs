@@ -36,7 +36,9 @@ usage: pendulum-controller --rig FILE [options]
   --autostart M          two-dof or feedforward: start by itself S seconds after a usable plan
                          arrived (--start-after S, default 1)
   --max-tracking-error R safe stop while tracking when an angle is R rad off the plan (default 0.5)
-  --state-timeout-ms MS  safe stop when no joint state came for MS ms of sample time (default 5)
+  --state-timeout-ms MS  safe stop when no joint state came for MS ms of sample time (default
+                         20: at 5 ms, DDS jitter in real time on a 2-core machine stopped a
+                         healthy run; 5 ms holds in lockstep)
   --ff-lead-periods P    evaluate u* P sample periods ahead (default 1.5: the command acts one
                          tick after its sample)
   --exit-after-balance S exit S seconds (sample time) after reaching balance, or 0.5 s after a
@@ -212,7 +214,7 @@ fn run() -> anyhow::Result<()> {
     let autostart = args.opt("autostart");
     let start_after: f64 = args.get("start-after", 1.0)?;
     let max_tracking: f64 = args.get("max-tracking-error", 0.5)?;
-    let timeout_ms: f64 = args.get("state-timeout-ms", 5.0)?;
+    let timeout_ms: f64 = args.get("state-timeout-ms", 20.0)?;
     let lead_periods: f64 = args.get("ff-lead-periods", 1.5)?;
     let exit_after: Option<f64> = args
         .opt("exit-after-balance")

@@ -316,6 +316,8 @@ pub struct TwoDof {
     last_t: Option<f64>,
     int_y: f64,
     reason: String,
+    /// The safe stop reached rest and turned the outputs off: they stay off until reset.
+    stopped: bool,
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -338,6 +340,7 @@ impl TwoDof {
             last_t: None,
             int_y: 0.0,
             reason: "started idle".into(),
+            stopped: false,
         }
     }
 
@@ -359,6 +362,7 @@ impl TwoDof {
     fn set(&mut self, mode: Mode, reason: String) {
         self.mode = mode;
         self.reason = reason;
+        self.stopped = false;
     }
 
     /// Starts tracking at the next joint state (feedforward only if `feedforward_only`).
@@ -514,7 +518,8 @@ impl TwoDof {
                 }
             }
             Mode::SafeStop => {
-                if x[n + 1].abs() < lim.rest_speed {
+                self.stopped |= x[n + 1].abs() < lim.rest_speed;
+                if self.stopped {
                     (0.0, false)
                 } else {
                     (self.brake(&x), true)
@@ -539,10 +544,12 @@ impl TwoDof {
         let mut x = vec![0.0; 2 * n + 3];
         x[0] = y;
         x[n + 1] = ydot;
+        if self.mode == Mode::SafeStop && (ydot.abs() < self.limits.rest_speed || !ydot.is_finite())
+        {
+            self.stopped = true;
+        }
         let (u, armed) = match self.mode {
-            Mode::SafeStop if ydot.abs() >= self.limits.rest_speed && ydot.is_finite() => {
-                (self.brake(&x), true)
-            }
+            Mode::SafeStop if !self.stopped => (self.brake(&x), true),
             _ => (0.0, false),
         };
         TwoDofOutput {

@@ -222,7 +222,8 @@ pub struct Summary {
     /// have messages.
     pub estimator_rms_error: Option<BTreeMap<String, RmsError>>,
     /// Swing-up figures, when the recording has a plan and controller status (criteria:
-    /// within 2° for 10 s after T, cart inside ±0.5 m; see [`crate::compare::swingup_summary`]).
+    /// within 2° for the balance window after T (10 s unless `--balance-window`), cart inside
+    /// ±0.5 m; see [`crate::compare::swingup_summary`]).
     pub swingup: Option<crate::compare::SwingupSummary>,
 }
 
@@ -236,6 +237,16 @@ fn max_abs(values: impl Iterator<Item = f64>) -> Option<f64> {
 /// Computes the summary of `bag` for rig namespace `ns` (found in the file if `None`) with
 /// settling time `settle_s` [s].
 pub fn summarise(bag: &Bag, ns: Option<&str>, settle_s: f64) -> anyhow::Result<Summary> {
+    summarise_with(bag, ns, settle_s, 10.0)
+}
+
+/// As [`summarise`], judging a swing-up over `balance_window_s` seconds after T.
+pub fn summarise_with(
+    bag: &Bag,
+    ns: Option<&str>,
+    settle_s: f64,
+    balance_window_s: f64,
+) -> anyhow::Result<Summary> {
     let run = Run::load(bag, ns).context("decoding the run")?;
     let meta = bag.metadata(RUN_METADATA);
     let recording = bag.metadata(RECORDING_METADATA);
@@ -295,7 +306,7 @@ pub fn summarise(bag: &Bag, ns: Option<&str>, settle_s: f64) -> anyhow::Result<S
         late_commands: None,
         bad_commands: None,
         estimator_rms_error: None,
-        swingup: crate::compare::swingup_summary(bag, 2.0, 10.0, 0.5)?,
+        swingup: crate::compare::swingup_summary(bag, 2.0, balance_window_s, 0.5)?,
     };
 
     if let Some((states, topic)) = run.state() {
