@@ -184,7 +184,7 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
         ));
     }
     let bag = load(&pos[0])?;
-    let s = summary::summarise_with(&bag, ns.as_deref(), settle, window)?;
+    let s = summary::summarise(&bag, ns.as_deref(), settle, window)?;
     print!("{}", summary::to_text(&s));
     if let Some(out) = json {
         let text = serde_json::to_string_pretty(&s).context("summary to JSON")?;

@@ -236,12 +236,9 @@ fn max_abs(values: impl Iterator<Item = f64>) -> Option<f64> {
 
 /// Computes the summary of `bag` for rig namespace `ns` (found in the file if `None`) with
 /// settling time `settle_s` [s].
-pub fn summarise(bag: &Bag, ns: Option<&str>, settle_s: f64) -> anyhow::Result<Summary> {
-    summarise_with(bag, ns, settle_s, 10.0)
-}
-
-/// As [`summarise`], judging a swing-up over `balance_window_s` seconds after T.
-pub fn summarise_with(
+/// A swing-up (plan and controller status recorded) is judged over `balance_window_s` seconds
+/// after T.
+pub fn summarise(
     bag: &Bag,
     ns: Option<&str>,
     settle_s: f64,
