@@ -63,6 +63,14 @@ pub enum ChannelMapError {
     /// The YAML does not parse.
     #[error("channel map: {0}")]
     Parse(String),
+    /// The file cannot be read.
+    #[error("cannot read channel map {path}: {error}")]
+    Io {
+        /// The path.
+        path: String,
+        /// Why.
+        error: String,
+    },
 }
 
 impl ChannelMap {
@@ -77,6 +85,21 @@ impl ChannelMap {
             m.link_zero_rad[0] = -std::f64::consts::PI;
         }
         m
+    }
+
+    /// The map in the YAML file at `path` (validated for `n_links` links), or the default
+    /// [`ChannelMap::for_links`] when `path` is `None`: what every node's `--channels` does.
+    pub fn load_or_default(path: Option<&str>, n_links: usize) -> Result<Self, ChannelMapError> {
+        match path {
+            None => Ok(Self::for_links(n_links)),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| ChannelMapError::Io {
+                    path: p.to_string(),
+                    error: e.to_string(),
+                })?;
+                Self::from_yaml(&text, n_links)
+            }
+        }
     }
 
     /// Parses and validates a YAML channel map for a rig of `n_links` links.
@@ -164,5 +187,11 @@ mod tests {
         assert!(matches!(e, ChannelMapError::Links(_)), "{e}");
         assert!(ChannelMap::from_yaml("bogus: 1", 3).is_err());
         ChannelMap::for_links(2).validate(2).unwrap();
+        let e = ChannelMap::load_or_default(Some("/nonexistent/map.yaml"), 3).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/map.yaml"), "{e}");
+        assert_eq!(
+            ChannelMap::load_or_default(None, 3).unwrap(),
+            ChannelMap::for_links(3)
+        );
     }
 }

@@ -159,8 +159,7 @@ impl LqBalance {
         let r = DMatrix::from_element(1, 1, cfg.weights.r);
         let g =
             pendulum_model::lqr(&a, &b, &q, &r).map_err(|e| ControlError::Lqr(e.to_string()))?;
-        let mut names = vec!["cart".to_string()];
-        names.extend((1..=n).map(|i| format!("theta{i}")));
+        let names = joint_names(n);
         Ok(LqBalance {
             n,
             k: g.k.row(0).iter().copied().collect(),
@@ -215,32 +214,7 @@ impl LqBalance {
 
     /// The state vector [y, θ…, ẏ, θ̇…] (2N+2) of a joint state, checked.
     pub fn state_of(&self, js: &JointState) -> Result<Vec<f64>, ControlError> {
-        let n = self.n;
-        if js.name != self.names {
-            return Err(ControlError::BadState(format!(
-                "names {:?}, expected {:?}",
-                js.name, self.names
-            )));
-        }
-        if js.position.len() != n + 1 || js.velocity.len() != n + 1 {
-            return Err(ControlError::BadState(format!(
-                "{} positions and {} velocities, expected {}",
-                js.position.len(),
-                js.velocity.len(),
-                n + 1
-            )));
-        }
-        if js
-            .position
-            .iter()
-            .chain(&js.velocity)
-            .any(|v| !v.is_finite())
-        {
-            return Err(ControlError::BadState("non-finite value".into()));
-        }
-        let mut x = js.position.clone();
-        x.extend_from_slice(&js.velocity);
-        Ok(x)
+        joint_state_vector(js, &self.names).map_err(ControlError::BadState)
     }
 
     /// One control step for the joint state `js` (its stamp is the time).
@@ -296,6 +270,38 @@ impl LqBalance {
             armed: true,
         })
     }
+}
+
+/// Joint names of an N-link rig in publishing order: `cart`, `theta1`, … `thetaN`.
+pub fn joint_names(n_links: usize) -> Vec<String> {
+    let mut names = vec!["cart".to_string()];
+    names.extend((1..=n_links).map(|i| format!("theta{i}")));
+    names
+}
+
+/// The state vector [y, θ1…θN, ẏ, θ̇1…θ̇N] (2N+2) of a joint state whose names must be
+/// `names` (see [`joint_names`]), with finite positions and velocities; else why not.
+pub fn joint_state_vector(js: &JointState, names: &[String]) -> Result<Vec<f64>, String> {
+    if js.name != names {
+        return Err(format!("names {:?}, expected {:?}", js.name, names));
+    }
+    let k = names.len();
+    if js.position.len() != k || js.velocity.len() != k {
+        return Err(format!(
+            "{} positions and {} velocities, expected {k}",
+            js.position.len(),
+            js.velocity.len()
+        ));
+    }
+    if js
+        .position
+        .iter()
+        .chain(&js.velocity)
+        .any(|v| !v.is_finite())
+    {
+        return Err("non-finite value".into());
+    }
+    Ok(js.position.iter().chain(&js.velocity).copied().collect())
 }
 
 /// The command that applies `out` through `map`: `sequence`, the sample it `answers`, and the

@@ -231,13 +231,7 @@ fn run() -> anyhow::Result<()> {
         std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
     let rig = Rig::load(&rig_path)?;
     let n = rig.links.len();
-    let map = match &channels_path {
-        None => ChannelMap::for_links(n),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-            ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
-        }
-    };
+    let map = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
     let mut law = match mode.as_str() {
         "balance" => {
             let mut cfg = LqConfig::upright(n);

@@ -328,8 +328,7 @@ impl TwoDof {
     /// A controller tracking `reference` within `limits`.
     pub fn new(reference: Reference, limits: TwoDofLimits) -> Self {
         let n_links = (reference.state_dim() - 3) / 2;
-        let mut names = vec!["cart".to_string()];
-        names.extend((1..=n_links).map(|i| format!("theta{i}")));
+        let names = crate::joint_names(n_links);
         TwoDof {
             reference,
             limits,
@@ -397,30 +396,7 @@ impl TwoDof {
     }
 
     fn state_of(&self, js: &JointState) -> Result<Vec<f64>, TwoDofError> {
-        let n = self.n_links;
-        if js.name != self.names {
-            return Err(TwoDofError::BadState(format!(
-                "names {:?}, expected {:?}",
-                js.name, self.names
-            )));
-        }
-        if js.position.len() != n + 1 || js.velocity.len() != n + 1 {
-            return Err(TwoDofError::BadState(format!(
-                "{} positions and {} velocities, expected {}",
-                js.position.len(),
-                js.velocity.len(),
-                n + 1
-            )));
-        }
-        if js
-            .position
-            .iter()
-            .chain(&js.velocity)
-            .any(|v| !v.is_finite())
-        {
-            return Err(TwoDofError::BadState("non-finite value".into()));
-        }
-        Ok(js.position.iter().chain(&js.velocity).copied().collect())
+        crate::joint_state_vector(js, &self.names).map_err(TwoDofError::BadState)
     }
 
     /// One step for joint state `js` (its stamp is the time). A bad state is an error and

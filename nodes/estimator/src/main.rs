@@ -2,7 +2,6 @@
 
 use std::time::Duration;
 
-use anyhow::Context as _;
 use pendulum_estimator::{Estimator, EstimatorConfig};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
@@ -50,13 +49,7 @@ fn run() -> anyhow::Result<()> {
 
     let rig = Rig::load(&rig_path)?;
     let n = rig.links.len();
-    let channels = match &channels_path {
-        None => ChannelMap::for_links(n),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-            ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
-        }
-    };
+    let channels = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
     let mut est = Estimator::new(&rig, channels, &cfg)?;
 
     let shutdown = Shutdown::install()?;

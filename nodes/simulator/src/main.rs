@@ -142,13 +142,7 @@ fn run() -> anyhow::Result<()> {
         rig
     };
     let n = rig.links.len();
-    let channels = match &channels_path {
-        None => ChannelMap::for_links(n),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {p}"))?;
-            ChannelMap::from_yaml(&text, n).with_context(|| p.clone())?
-        }
-    };
+    let channels = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
     let angles = match theta {
         None => vec![0.0; n],
         Some(s) => parse_angles(&s)?,
