@@ -22,8 +22,6 @@ use pendulum_ros::args::Args;
 use pendulum_ros::shutdown::Shutdown;
 use pendulum_ros::topics::{self, RigTopics};
 use pendulum_ros::{RosEnv, RosNode};
-use ros2_client::qos::{Durability, History, Reliability};
-use ros2_client::QosProfile;
 
 const USAGE: &str = "\
 usage: pendulum-planner --rig FILE [options]
@@ -61,15 +59,6 @@ fn cache_dir(opt: Option<String>) -> Option<PathBuf> {
     std::env::var("HOME")
         .ok()
         .map(|h| PathBuf::from(h).join(".cache/pendulum/plans"))
-}
-
-fn plan_qos() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::Reliable {
-            when_full: ros2_client::qos::WhenFull::Wait(Duration::from_millis(100)),
-        })
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast { depth: 1 })
 }
 
 struct Planner {
@@ -182,8 +171,8 @@ fn run() -> anyhow::Result<()> {
     let env = RosEnv::from_env()?;
     let topics = RigTopics::new(&ns);
     let mut node = RosNode::new(&topics.node("planner"), &env)?;
-    let qos = plan_qos();
-    let publisher = node.publisher::<PlanMsg>(&topics.node("plan"), &qos)?;
+    let qos = pendulum_ros::qos::latched();
+    let publisher = node.publisher::<PlanMsg>(&topics.plan(), &qos)?;
     let requests = node.subscription::<PlanMsg>(&topics.node("plan_request"), &qos)?;
     let publish = |p: &PlanFile| -> anyhow::Result<()> {
         let header = Header {

@@ -83,14 +83,10 @@ impl PlanFile {
     }
 }
 
-/// FNV-1a 64-bit hash of bytes, as 16 hex digits (not cryptographic: a cache key).
+/// FNV-1a 64-bit hash of bytes, as 16 hex digits (not cryptographic: a cache key); the same
+/// hash the controller compares plans with ([`pendulum_model::rig::text_hash`]).
 pub fn fnv1a_hex(data: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in data {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    pendulum_model::rig::text_hash(&String::from_utf8_lossy(data))
 }
 
 /// Cache key of a plan: hash of the planner version, the rig file text, the request and
