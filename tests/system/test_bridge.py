@@ -35,11 +35,19 @@ def bridge(tmp_path, domain, *extra, name="bridge", prefix=None, env=None):
                         domain, tmp_path, prefix=prefix, env=env)
 
 
+def realtime():
+    """`chrt -f 50` when the test may use SCHED_FIFO (as the launch scripts do), else nothing:
+    without it the loop nodes stall under load on these 2-core machines."""
+    ok = subprocess.run(["chrt", "-f", "50", "true"], capture_output=True).returncode == 0
+    return ["chrt", "-f", "50"] if ok else []
+
+
 def loop_nodes(tmp_path, domain, prefix=None, env=None, suffix=""):
+    pre = list(prefix or []) + realtime()
     est = harness.Proc("estimator" + suffix, ["pendulum-estimator", "--rig", RIG], domain,
-                       tmp_path, prefix=prefix, env=env)
+                       tmp_path, prefix=pre, env=env)
     ctl = harness.Proc("controller" + suffix, ["pendulum-controller", "--rig", RIG], domain,
-                       tmp_path, prefix=prefix, env=env)
+                       tmp_path, prefix=pre, env=env)
     return est, ctl
 
 
