@@ -259,6 +259,59 @@ impl RosNode {
     }
 }
 
+/// Receives `subscription` on its own thread, named `name`, so that each message's arrival
+/// time is taken when it arrives (not when a busy or sleeping main loop gets to it): `setup`
+/// runs first on the thread (e.g. timer slack), then `deliver(message, arrival)` for every
+/// message until it returns `false` or `stop` is requested. An undecodable message is
+/// reported with `who` and skipped.
+pub fn spawn_receiver<T, S, D>(
+    name: &str,
+    who: &'static str,
+    mut subscription: Subscription<T>,
+    stop: shutdown::Shutdown,
+    setup: S,
+    mut deliver: D,
+) -> std::io::Result<std::thread::JoinHandle<std::io::Result<()>>>
+where
+    T: RosMessage,
+    S: FnOnce() + Send + 'static,
+    D: FnMut(T, Instant) -> bool + Send + 'static,
+{
+    use mio1::{Events, Interest, Poll, Token};
+    std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn(move || {
+            setup();
+            let mut poll = Poll::new()?;
+            poll.registry()
+                .register(&mut subscription, Token(0), Interest::READABLE)?;
+            let mut events = Events::with_capacity(8);
+            while !stop.requested() {
+                if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
+                    if e.kind() == std::io::ErrorKind::Interrupted {
+                        continue;
+                    }
+                    return Err(e);
+                }
+                loop {
+                    match subscription.take() {
+                        Ok(Some((m, _))) => {
+                            if !deliver(m, Instant::now()) {
+                                return Ok(());
+                            }
+                        }
+                        Ok(None) => break,
+                        Err(e) => {
+                            eprintln!("{who}: undecodable message: {e}");
+                            break;
+                        }
+                    }
+                }
+            }
+            Ok(())
+        })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,7 +9,6 @@ use pendulum_model::{CartPendulum, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{Clock, KeyValue, RcpCommand, Time};
 use pendulum_ros::args::Args;
-use pendulum_ros::mio1::{Events, Interest, Poll, Token};
 use pendulum_ros::shutdown::Shutdown;
 use pendulum_ros::topics::{self, RigTopics};
 use pendulum_ros::{qos, RosEnv, RosNode};
@@ -169,7 +168,7 @@ fn run() -> anyhow::Result<()> {
     let truth_pub = node.publisher(&topics.true_state(), &stream)?;
     let clock_pub = node.publisher::<Clock>(topics::CLOCK, &qos::default_profile())?;
     let diag_pub = node.publisher(topics::DIAGNOSTICS, &qos::default_profile())?;
-    let mut command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
+    let command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
 
     eprintln!(
         "pendulum-sim: {} ({} links) at {rate} Hz, {}, domain {}{}",
@@ -197,44 +196,14 @@ fn run() -> anyhow::Result<()> {
     // Commands are received on their own thread so that their arrival time is exact while the
     // main thread sleeps until the next tick.
     let (tx, rx) = mpsc::channel::<Arrival>();
-    let rx_shutdown = shutdown.clone();
-    std::thread::Builder::new()
-        .name("commands".into())
-        .spawn(move || -> anyhow::Result<()> {
-            let mut poll = Poll::new()?;
-            poll.registry()
-                .register(&mut command_sub, Token(0), Interest::READABLE)?;
-            let mut events = Events::with_capacity(8);
-            while !rx_shutdown.requested() {
-                if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
-                    if e.kind() == std::io::ErrorKind::Interrupted {
-                        continue;
-                    }
-                    return Err(e.into());
-                }
-                loop {
-                    match command_sub.take() {
-                        Ok(Some((cmd, _info))) => {
-                            if tx
-                                .send(Arrival {
-                                    cmd,
-                                    at: Instant::now(),
-                                })
-                                .is_err()
-                            {
-                                return Ok(());
-                            }
-                        }
-                        Ok(None) => break,
-                        Err(e) => {
-                            eprintln!("pendulum-sim: undecodable command: {e}");
-                            break;
-                        }
-                    }
-                }
-            }
-            Ok(())
-        })?;
+    pendulum_ros::spawn_receiver(
+        "commands",
+        "pendulum-sim",
+        command_sub,
+        shutdown.clone(),
+        || {},
+        move |cmd, at| tx.send(Arrival { cmd, at }).is_ok(),
+    )?;
 
     let mut inbox = Inbox::default();
     let mut overruns = 0u64;

@@ -14,7 +14,6 @@ use pendulum_bridge::{Bridge, BridgeConfig, DecodeError};
 use pendulum_model::Rig;
 use pendulum_msgs::{DiagnosticArray, RcpCommand, RcpSample, Time};
 use pendulum_ros::args::Args;
-use pendulum_ros::mio1::{Events, Interest, Poll, Token};
 use pendulum_ros::shutdown::Shutdown;
 use pendulum_ros::topics::{self, RigTopics};
 use pendulum_ros::{qos, RosEnv, RosNode};
@@ -227,7 +226,7 @@ fn run() -> anyhow::Result<()> {
     let sample_pub = node.publisher::<RcpSample>(&topics.sample(), &stream)?;
     let diag_pub =
         node.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, &qos::default_profile())?;
-    let mut command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
+    let command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
     let hardware_id = format!(
         "lw-rcp02:{}",
         serial.clone().or(udp.clone()).unwrap_or_default()
@@ -298,41 +297,14 @@ fn run() -> anyhow::Result<()> {
     }
     // Controller commands.
     {
-        let (tx, stop) = (tx.clone(), shutdown.clone());
-        std::thread::Builder::new().name("commands".into()).spawn(
-            move || -> anyhow::Result<()> {
-                transport::tight_timer_slack();
-                let mut poll = Poll::new()?;
-                poll.registry()
-                    .register(&mut command_sub, Token(0), Interest::READABLE)?;
-                let mut events = Events::with_capacity(8);
-                while !stop.requested() {
-                    if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
-                        if e.kind() == std::io::ErrorKind::Interrupted {
-                            continue;
-                        }
-                        return Err(e.into());
-                    }
-                    loop {
-                        match command_sub.take() {
-                            Ok(Some((c, _))) => {
-                                if tx
-                                    .send(Event::Command(Box::new(c), Instant::now()))
-                                    .is_err()
-                                {
-                                    return Ok(());
-                                }
-                            }
-                            Ok(None) => break,
-                            Err(e) => {
-                                eprintln!("pendulum-bridge: undecodable command: {e}");
-                                break;
-                            }
-                        }
-                    }
-                }
-                Ok(())
-            },
+        let tx = tx.clone();
+        pendulum_ros::spawn_receiver(
+            "commands",
+            "pendulum-bridge",
+            command_sub,
+            shutdown.clone(),
+            transport::tight_timer_slack,
+            move |c, at| tx.send(Event::Command(Box::new(c), at)).is_ok(),
         )?;
     }
     drop(tx);
