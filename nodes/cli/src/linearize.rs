@@ -1,7 +1,7 @@
 //! `pendulum linearize`: the rig's model linearised at an equilibrium, and its LQR gain.
 
 use anyhow::Context as _;
-use pendulum_controller::{LqBalance, LqConfig};
+use pendulum_controller::{LqBalance, LqConfig, LqWeights};
 use pendulum_model::{CartPendulum, Equilibrium, Rig};
 use pendulum_ros::args::Args;
 use serde::Serialize;
@@ -77,11 +77,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         let mut cfg = LqConfig::upright(n);
         cfg.equilibrium = eq.clone();
         if let Some(q) = q {
-            cfg.weights.q = q
-                .split(',')
-                .map(|v| v.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .with_context(|| format!("--q {q:?}"))?;
+            cfg.weights.q = LqWeights::parse_q(&q).map_err(anyhow::Error::from)?;
         }
         if let Some(r) = r {
             cfg.weights.r = r.parse().with_context(|| format!("--r {r:?}"))?;

@@ -71,6 +71,14 @@ impl LqWeights {
         q.push(10.0);
         LqWeights { q, r: 1.0 }
     }
+
+    /// The diagonal of Q from comma-separated numbers (`--q 100,100,…`).
+    pub fn parse_q(text: &str) -> Result<Vec<f64>, ControlError> {
+        text.split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| ControlError::Weights(format!("--q {text:?}: {e}")))
+    }
 }
 
 /// Controller settings.

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use pendulum_controller::two_dof::{Mode, Reference, TwoDof, TwoDofLimits, TwoDofOutput};
-use pendulum_controller::{command, ControlOutput, LqBalance, LqConfig, SampleIndex};
+use pendulum_controller::{command, ControlOutput, LqBalance, LqConfig, LqWeights, SampleIndex};
 use pendulum_model::{rig, Equilibrium, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{
@@ -240,11 +240,7 @@ fn run() -> anyhow::Result<()> {
                 cfg.equilibrium = Equilibrium::parse_for(&e, n)?;
             }
             if let Some(q) = q {
-                cfg.weights.q = q
-                    .split(',')
-                    .map(|v| v.trim().parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .with_context(|| format!("--q {q:?}"))?;
+                cfg.weights.q = LqWeights::parse_q(&q)?;
             }
             if let Some(r) = r {
                 cfg.weights.r = r;
