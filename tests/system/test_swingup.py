@@ -1,7 +1,7 @@
-"""The swing-up scenario end to end on the double pendulum (the triple's TVLQR tracking does
-not hold yet, see the README's status): planner node (latched plan, on-disk cache),
-estimator, 2-DOF controller started by itself, simulator and recorder as separate processes;
-then the bag's swing-up summary and `pendulum compare` against the recorded plan."""
+"""The swing-up scenario end to end on the triple pendulum (paper 1's experiment), in real
+time: planner node (latched plan, on-disk cache), estimator, 2-DOF controller started by
+itself, simulator and recorder as separate processes; then the bag's swing-up summary and
+`pendulum compare` against the recorded plan."""
 import json
 import os
 import subprocess
@@ -9,10 +9,10 @@ import subprocess
 import harness
 
 
-def test_double_pendulum_swings_up_and_the_run_compares_with_its_plan(tmp_path):
+def test_triple_pendulum_swings_up_and_the_run_compares_with_its_plan(tmp_path):
     env = dict(os.environ, RUN_ID="swing", BAGS_DIR=str(tmp_path), PENDULUM_BUILT="1",
-               ROS_DOMAIN_ID=str(harness.new_domain()), RIG="nodes/model/rigs/double.yaml",
-               INTERVALS="30", PENDULUM_PLAN_CACHE=str(tmp_path / "cache"), BALANCE="5")
+               ROS_DOMAIN_ID=str(harness.new_domain()), PENDULUM_PLAN_CACHE=str(tmp_path / "cache"),
+               BALANCE="5")
     r = subprocess.run([str(harness.ROOT / "launch-scripts" / "swingup-sim")], env=env,
                        cwd=harness.ROOT, capture_output=True, text=True, timeout=300)
     out = r.stdout + r.stderr

@@ -18,9 +18,16 @@ use crate::CliError;
 pub const USAGE: &str = "\
   pendulum plan --rig FILE --from E --to E [--R R] [--intervals N] [--scheme hs|trap]
                 [--coarse N] [--guesses T1,T2,..] [--starts K] [--seed S] [--homotopy-r R0]
-                [--umax A] [--vmax V] [--ymax Y] [--tmax T] [--max-iter N] [--out plan.json]
+                [--umax A] [--vmax V] [--ymax Y] [--tmax T] [--max-iter N]
+                [--mesh-tol E] [--refinements K] [--max-intervals N] [--max-rate W]
+                [--lq-q Q1,..,Q2N+3] [--lq-r R] [--out plan.json]
       plan a transition between equilibria (e.g. down-down-down -> up-up-up); prints T,
-      status, iterations, solve time and the re-simulation error";
+      status, iterations, solve time and the re-simulation error. --max-rate bounds every
+      |joint rate| (default 20 rad/s, 0: free); --lq-q/--lq-r are the TVLQR weights
+      (default Q = 200 on y and angles, 1 on rates, 10 on int y; R = 0.1)";
+
+/// Default `--max-rate` [rad/s]: see [`pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE`].
+const DEFAULT_MAX_RATE: f64 = pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE;
 
 /// Reads the planner options (see [`USAGE`]) into a request.
 pub(crate) fn request(
@@ -51,7 +58,26 @@ pub(crate) fn request(
     req.limits.position = a.get("ymax", req.limits.position)?;
     req.t_bounds.1 = a.get("tmax", req.t_bounds.1)?;
     req.max_iter = a.get("max-iter", req.max_iter)?;
+    req.mesh_tolerance = a.get("mesh-tol", req.mesh_tolerance)?;
+    req.max_refinements = a.get("refinements", req.max_refinements)?;
+    req.max_intervals = a.get("max-intervals", req.max_intervals)?;
+    let rate: f64 = a.get("max-rate", DEFAULT_MAX_RATE)?;
+    req.max_joint_rate = (rate > 0.0).then_some(rate);
     Ok(req)
+}
+
+/// The TVLQR weights of `--lq-q` (diagonal of Q, 2N+3 values) and `--lq-r` (R), else
+/// [`LqWeights::default_for`].
+pub(crate) fn lq_weights(a: &mut Args, n_links: usize) -> Result<LqWeights, CliError> {
+    let q = a.opt("lq-q");
+    let r: Option<f64> = match a.opt("lq-r") {
+        None => None,
+        Some(t) => Some(
+            t.parse()
+                .map_err(|e| CliError::usage(format!("--lq-r {t:?}: {e}"), USAGE))?,
+        ),
+    };
+    LqWeights::from_options(n_links, q.as_deref(), r).map_err(|e| CliError::usage(e, USAGE))
 }
 
 /// One line of numbers for a plan.
@@ -60,7 +86,7 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
     format!(
         "status {}; T = {:.4} s; cost {:.5}; int u^2 dt = {:.3}; max|u| = {:.2} m/s^2; \
          iterations {} (all starts {}, QP {}); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
-         re-simulation error <= {} s: {}, max {}; P(t) min eig {}; solve {:.2} s",
+         mesh {}; local error {}; re-simulation error <= {} s: {}, max {}; P(t) min eig {}; solve {:.2} s",
         p.status,
         p.duration,
         p.objective,
@@ -72,6 +98,12 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
         p.primal_residual,
         p.dual_residual,
         p.bound_violation,
+        p.mesh
+            .iter()
+            .map(|m| format!("{}", m.intervals))
+            .collect::<Vec<_>>()
+            .join("->"),
+        p.max_local_error.map_or("-".into(), |e| format!("{e:.1e}")),
         v.map_or(0.0, |v| v.options.window),
         v.map_or("-".into(), |v| format!(
             "{:.2e}{}",
@@ -97,9 +129,8 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
     let rig = Rig::from_yaml_str(&text).with_context(|| rig_path.clone())?;
     let req = request(&mut a, &rig, &from, &to)?;
+    let weights = lq_weights(&mut a, rig.links.len())?;
     a.finish()?;
-    let n = rig.links.len();
-    let weights = LqWeights::default_for(n);
     let t0 = Instant::now();
     let p = make_plan(&text, &rig, &req, &VerifyOptions::default(), &weights)
         .map_err(|e| CliError::Failed(anyhow::anyhow!("{rig_path}: {e}")))?;

@@ -42,7 +42,11 @@ usage: pendulum-controller --rig FILE [options]
   --ff-lead-periods P    evaluate u* P sample periods ahead (default 1.5: the command acts one
                          tick after its sample)
   --exit-after-balance S exit S seconds (sample time) after reaching balance, or 0.5 s after a
-                         safe stop came to rest (default: run until SIGINT)";
+                         safe stop came to rest (default: run until SIGINT); prints
+                         \"pendulum-controller: run finished ...\" first
+  --hold-after-finish    with --exit-after-balance: print the line but keep controlling
+                         until SIGINT (a launch script stops the simulator first, so the
+                         recording ends with the pendulum still balanced)";
 
 const SAMPLES: Token = Token(0);
 const STATES: Token = Token(1);
@@ -197,7 +201,7 @@ fn status_msg(header: &Header, o: &TwoDofOutput, c: &TwoDof) -> ControllerStatus
 }
 
 fn run() -> anyhow::Result<()> {
-    let mut args = Args::from_env(&[], USAGE)?;
+    let mut args = Args::from_env(&["hold-after-finish"], USAGE)?;
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
     let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
@@ -221,6 +225,7 @@ fn run() -> anyhow::Result<()> {
         .map(|s| s.parse())
         .transpose()
         .context("--exit-after-balance")?;
+    let hold_after_finish = args.flag("hold-after-finish");
     args.finish()?;
     if !(rate > 0.0 && rate <= 2000.0) {
         anyhow::bail!("--rate {rate}: the unit samples at up to 2000 Hz");
@@ -334,7 +339,7 @@ fn run() -> anyhow::Result<()> {
                 .publish(command(&map, out, *seq, answers, header))
                 .map_err(|e| anyhow::anyhow!("publish command: {e}"))
         };
-    while !shutdown.requested() && !finished {
+    while !shutdown.requested() && !(finished && !hold_after_finish) {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
             if e.kind() == std::io::ErrorKind::Interrupted {
                 continue;
@@ -385,7 +390,19 @@ fn run() -> anyhow::Result<()> {
                             if let Some((_, _, status_pub)) = &swingup_io {
                                 let _ = status_pub.publish(status_msg(&js.header, &o, c));
                             }
-                            finished |= s.finished(js.header.stamp.as_secs_f64(), &o);
+                            if !finished && s.finished(js.header.stamp.as_secs_f64(), &o) {
+                                finished = true;
+                                eprintln!(
+                                    "pendulum-controller: run finished at t = {:.3} s in mode {}{}",
+                                    js.header.stamp.as_secs_f64(),
+                                    o.mode.name(),
+                                    if hold_after_finish {
+                                        "; holding until SIGINT"
+                                    } else {
+                                        ""
+                                    }
+                                );
+                            }
                             Ok(ControlOutput {
                                 u: o.u,
                                 armed: o.armed,

@@ -34,6 +34,7 @@
 //! * [`ad`]: the [`Scalar`] trait the dynamics are written in, and second-order
 //!   forward-mode dual numbers ([`Dual2`]) for exact Jacobians and Hessians.
 //! * [`integrate`]: fixed-step RK4 and adaptive Dormand–Prince 5(4).
+//! * [`interp`]: a collocation plan between its points, as its scheme interpolates it.
 //! * [`mod@lqr`]: continuous algebraic Riccati equation and LQR gain.
 
 #![warn(missing_docs)]
@@ -41,6 +42,7 @@
 pub mod ad;
 pub mod chain;
 pub mod integrate;
+pub mod interp;
 pub mod lqr;
 pub mod rig;
 
@@ -50,5 +52,6 @@ pub use integrate::{
     dopri5, dopri5_at, rk4_step, rk4_step_fn, rk4_step_into, Dopri5Options, Dopri5Output,
     Dopri5Stats, IntegrateError, Rk4Workspace,
 };
+pub use interp::Scheme;
 pub use lqr::{care, care_residual, lqr, CareSolution, LqrError, LqrGain};
 pub use rig::{CartLimits, LinkParams, Rig, RigError, Sensors, MAX_LINKS};

@@ -7,13 +7,17 @@
 //! and input u_j [m/s^2], then the final time T \[s\] last:
 //! `z = [x_0, u_0, x_1, u_1, …, x_{P−1}, u_{P−1}, T]`, length P(2N+4)+1.
 //!
-//! * Trapezoidal: P = K+1 knots (K intervals, h = T/K).
-//! * Hermite–Simpson, separated form: P = 2K+1; even j are knots t = (j/2)h, odd j the
-//!   interval midpoints.
+//! * Trapezoidal: P = K+1 knots (K intervals).
+//! * Hermite–Simpson, separated form: P = 2K+1; even j are knots, odd j the interval
+//!   midpoints.
+//!
+//! Interval k has the length h_k = σ_k T with fixed mesh fractions σ_k (Σσ_k = 1; uniform
+//! σ_k = 1/K from [`Transcription::new`], any positive fractions from
+//! [`Transcription::with_mesh`], which the planner's mesh refinement uses).
 //!
 //! # Constraints (defects, `m = blocks × (2N+3)`)
 //!
-//! Every defect block is `Σ_j a_j x_j + h Σ_j b_j f(x_j, u_j) = 0`:
+//! Every defect block of interval k is `Σ_j a_j x_j + h_k Σ_j b_j f(x_j, u_j) = 0`:
 //!
 //! * trapezoidal, interval k: `x_{k+1} − x_k − h/2 (f_k + f_{k+1})`;
 //! * Hermite–Simpson, interval k (points a, m, b): Simpson
@@ -22,8 +26,9 @@
 //! Bounds: x_0 and x_{P−1} fixed to the boundary states (∫y = 0 at both ends), |y| ≤ y_max,
 //! |ẏ| ≤ v_max, |u| ≤ u_max at every point, T ∈ [T_min, T_max].
 //!
-//! Objective `∫(1 + R u²) dt ≈ T + R h Σ_j w_j u_j²` with the scheme's quadrature weights
-//! (trapezoid; Simpson with 1/6, 4/6, 1/6).
+//! Objective `∫(1 + R u²) dt ≈ T + R T Σ_j W_j u_j²` with the scheme's quadrature weights
+//! (trapezoid; Simpson with 1/6, 4/6, 1/6) times the mesh fractions, summed per point
+//! (`W_j = Σ_k σ_k w_kj`).
 //!
 //! # Derivatives
 //!
@@ -34,48 +39,18 @@
 //! ε = 1e-6), so the sum is positive semi-definite, exact where the Lagrangian is convex.
 //! The exact (indefinite) Hessian is returned too, for the SQP's exact-Hessian steps.
 
+use crate::sqp::Nlp;
 use nalgebra::{DMatrix, SymmetricEigen};
 use pendulum_model::{CartLimits, CartPendulum};
-use serde::{Deserialize, Serialize};
 
-use crate::sqp::Nlp;
+pub use pendulum_model::Scheme;
 
-/// Collocation scheme.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Scheme {
-    /// Trapezoidal: input piecewise linear, state piecewise quadratic.
-    Trapezoidal,
-    /// Hermite–Simpson (separated): input piecewise quadratic, state piecewise cubic.
-    HermiteSimpson,
-}
-
-impl std::str::FromStr for Scheme {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "trapezoidal" | "trap" => Ok(Scheme::Trapezoidal),
-            "hermite-simpson" | "hs" => Ok(Scheme::HermiteSimpson),
-            _ => Err(format!(
-                "unknown scheme {s:?}: expected hermite-simpson or trapezoidal"
-            )),
-        }
-    }
-}
-
-impl std::fmt::Display for Scheme {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Scheme::Trapezoidal => "trapezoidal",
-            Scheme::HermiteSimpson => "hermite-simpson",
-        })
-    }
-}
-
-/// One defect block: `Σ a x_j + h Σ b f_j` over its points (point, a, b).
+/// One defect block: `Σ a x_j + h_k Σ b f_j` over its points (point, a, b), h_k = σ T.
 #[derive(Debug, Clone)]
 struct Block {
     terms: Vec<(usize, f64, f64)>,
+    /// Mesh fraction σ_k of the block's interval.
+    frac: f64,
 }
 
 /// The transcribed problem (implements [`Nlp`]).
@@ -91,11 +66,18 @@ pub struct Transcription {
     limits: CartLimits,
     r_weight: f64,
     t_bounds: (f64, f64),
+    /// Mesh fractions σ_k (K, sum 1).
+    fractions: Vec<f64>,
+    /// Normalised time of every point (P, from 0 to 1).
+    taus: Vec<f64>,
+    /// Quadrature weight W_j of every point, times T gives ∫ dt weights.
     weights: Vec<f64>,
     blocks: Vec<Block>,
     /// Structural nonzeros (row i, column c) of ∂f/∂(x, u) at a point (c = nx means u).
     fpat: Vec<(usize, usize)>,
     exact_hessian: bool,
+    /// Bound on every |θ̇_i| [rad/s], if set.
+    rate_limit: Option<f64>,
 }
 
 /// Largest relative change of T in one SQP step (box trust region on T).
@@ -128,39 +110,71 @@ impl Transcription {
         t_bounds: (f64, f64),
     ) -> Self {
         let k = intervals.max(1);
+        let fractions = vec![1.0 / k as f64; k];
+        Self::with_mesh(
+            model, scheme, &fractions, x_start, x_end, limits, r_weight, t_bounds,
+        )
+    }
+
+    /// A transcription on a non-uniform mesh: interval k has the length σ_k T, σ =
+    /// `fractions` normalised to sum 1 (non-positive or non-finite entries are replaced
+    /// by the mean, an empty slice means one interval). Otherwise as [`Self::new`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_mesh(
+        model: CartPendulum,
+        scheme: Scheme,
+        fractions: &[f64],
+        x_start: Vec<f64>,
+        x_end: Vec<f64>,
+        limits: CartLimits,
+        r_weight: f64,
+        t_bounds: (f64, f64),
+    ) -> Self {
+        let fractions = normalise_fractions(fractions);
+        let k = fractions.len();
         let nx = model.state_dim();
         let points = match scheme {
             Scheme::Trapezoidal => k + 1,
             Scheme::HermiteSimpson => 2 * k + 1,
         };
         let mut weights = vec![0.0; points];
+        let mut taus = vec![0.0; points];
         let mut blocks = Vec::new();
-        for i in 0..k {
+        let mut start = 0.0;
+        for (i, &sg) in fractions.iter().enumerate() {
+            let end = if i + 1 == k { 1.0 } else { start + sg };
             match scheme {
                 Scheme::Trapezoidal => {
-                    weights[i] += 0.5;
-                    weights[i + 1] += 0.5;
+                    weights[i] += 0.5 * sg;
+                    weights[i + 1] += 0.5 * sg;
+                    taus[i + 1] = end;
                     blocks.push(Block {
                         terms: vec![(i, -1.0, -0.5), (i + 1, 1.0, -0.5)],
+                        frac: sg,
                     });
                 }
                 Scheme::HermiteSimpson => {
                     let (a, m, b) = (2 * i, 2 * i + 1, 2 * i + 2);
-                    weights[a] += 1.0 / 6.0;
-                    weights[m] += 4.0 / 6.0;
-                    weights[b] += 1.0 / 6.0;
+                    weights[a] += sg / 6.0;
+                    weights[m] += 4.0 * sg / 6.0;
+                    weights[b] += sg / 6.0;
+                    taus[m] = 0.5 * (start + end);
+                    taus[b] = end;
                     blocks.push(Block {
                         terms: vec![
                             (a, -1.0, -1.0 / 6.0),
                             (m, 0.0, -4.0 / 6.0),
                             (b, 1.0, -1.0 / 6.0),
                         ],
+                        frac: sg,
                     });
                     blocks.push(Block {
                         terms: vec![(a, -0.5, -0.125), (m, 1.0, 0.0), (b, -0.5, 0.125)],
+                        frac: sg,
                     });
                 }
             }
+            start = end;
         }
         let n = model.n_links();
         let mut fpat = Vec::new();
@@ -189,10 +203,13 @@ impl Transcription {
             limits,
             r_weight,
             t_bounds,
+            fractions,
+            taus,
             weights,
             blocks,
             fpat,
             exact_hessian: false,
+            rate_limit: None,
         }
     }
 
@@ -200,6 +217,13 @@ impl Transcription {
     /// modification of [`Nlp::derivatives`].
     pub fn set_exact_hessian(&mut self, exact: bool) {
         self.exact_hessian = exact;
+    }
+
+    /// Bounds every joint rate, |θ̇_i| ≤ `limit` [rad/s] at every point (`None`: free).
+    /// Keeps the optimiser from fast "whip" motions that a coarse mesh cannot resolve and
+    /// that an estimator and a real drive track badly.
+    pub fn set_rate_limit(&mut self, limit: Option<f64>) {
+        self.rate_limit = limit.filter(|v| *v > 0.0);
     }
 
     /// Collocation scheme.
@@ -236,7 +260,11 @@ impl Transcription {
     }
     /// Normalised time of point j in [0, 1] (multiply by T for seconds).
     pub fn tau(&self, j: usize) -> f64 {
-        j as f64 / (self.points - 1) as f64
+        self.taus[j]
+    }
+    /// Mesh fractions σ_k of the K intervals (sum 1).
+    pub fn fractions(&self) -> &[f64] {
+        &self.fractions
     }
     /// Input weight R.
     pub fn r_weight(&self) -> f64 {
@@ -253,11 +281,10 @@ impl Transcription {
 
     /// `∫u² dt` by the scheme's quadrature at z \[m²/s³\].
     pub fn input_energy(&self, z: &[f64]) -> f64 {
-        let h = z[self.idx_t()] / self.intervals as f64;
         (0..self.points)
             .map(|j| self.weights[j] * z[self.idx_u(j)].powi(2))
             .sum::<f64>()
-            * h
+            * z[self.idx_t()]
     }
 
     /// ẋ = f(x_j, u_j) at point j of z.
@@ -321,6 +348,13 @@ impl Nlp for Transcription {
             hi[yd] = self.limits.velocity;
             lo[u] = -self.limits.acceleration;
             hi[u] = self.limits.acceleration;
+            if let Some(w) = self.rate_limit {
+                for i in 0..nl {
+                    let c = self.idx_x(j, nl + 2 + i);
+                    lo[c] = -w;
+                    hi[c] = w;
+                }
+            }
         }
         for (j, x) in [(0, &self.x_start), (self.points - 1, &self.x_end)] {
             for i in 0..self.nx {
@@ -339,7 +373,7 @@ impl Nlp for Transcription {
 
     fn constraints(&self, z: &[f64], c: &mut [f64]) {
         let nx = self.nx;
-        let h = z[self.idx_t()] / self.intervals as f64;
+        let t = z[self.idx_t()];
         let mut f = vec![vec![0.0; nx]; self.points];
         for (j, fj) in f.iter_mut().enumerate() {
             self.f_at(z, j, fj);
@@ -347,6 +381,7 @@ impl Nlp for Transcription {
         for (r, blk) in self.blocks.iter().enumerate() {
             let row = &mut c[r * nx..(r + 1) * nx];
             row.iter_mut().for_each(|v| *v = 0.0);
+            let h = blk.frac * t;
             for &(j, a, b) in &blk.terms {
                 for i in 0..nx {
                     row[i] += a * z[self.idx_x(j, i)] + h * b * f[j][i];
@@ -403,9 +438,7 @@ impl Nlp for Transcription {
         let nx = self.nx;
         let n = self.model.n_links();
         let nt = self.idx_t();
-        let kk = self.intervals as f64;
         let t = z[nt];
-        let h = t / kk;
         let nloc = 2 * n + 1;
         let loc = local_indices(n);
         // Per point: f, ∂f/∂(x,u) at fpat, second derivatives of θ̈.
@@ -442,21 +475,23 @@ impl Nlp for Transcription {
             }
             ad.push(d);
         }
-        // Gradient of the objective T + R h Σ w u².
+        // Gradient of the objective T + R T Σ W u².
         grad.iter_mut().for_each(|v| *v = 0.0);
         let mut usum = 0.0;
         for j in 0..self.points {
             let u = z[self.idx_u(j)];
-            grad[self.idx_u(j)] = 2.0 * self.r_weight * h * self.weights[j] * u;
+            grad[self.idx_u(j)] = 2.0 * self.r_weight * t * self.weights[j] * u;
             usum += self.weights[j] * u * u;
         }
-        grad[nt] = 1.0 + self.r_weight * usum / kk;
+        grad[nt] = 1.0 + self.r_weight * usum;
         // Jacobian values in pattern order; Hessian accumulators per point.
         let mut w = vec![vec![0.0; nloc * nloc]; self.points];
         let mut cpl = vec![vec![0.0; nx + 1]; self.points]; // ∂²L/∂z_j∂T
         let mut k = 0;
         for (r, blk) in self.blocks.iter().enumerate() {
             let lam = &lambda[r * nx..(r + 1) * nx];
+            let sg = blk.frac;
+            let h = sg * t;
             let mut dt = vec![0.0; nx];
             for &(j, a, b) in &blk.terms {
                 for _ in 0..nx {
@@ -466,10 +501,10 @@ impl Nlp for Transcription {
                 for (q, &(i, col)) in self.fpat.iter().enumerate() {
                     jac[k] = h * b * jf[j][q];
                     k += 1;
-                    cpl[j][col] += b / kk * jf[j][q] * lam[i];
+                    cpl[j][col] += b * sg * jf[j][q] * lam[i];
                 }
                 for i in 0..nx {
-                    dt[i] += b / kk * f[j][i];
+                    dt[i] += b * sg * f[j][i];
                 }
                 if b != 0.0 {
                     let d = &ad[j];
@@ -491,11 +526,11 @@ impl Nlp for Transcription {
                 k += 1;
             }
         }
-        // Objective Hessian: ∂²/∂u² = 2 R h w_j, ∂²/∂u∂T = 2 R w_j u_j / K.
+        // Objective Hessian: ∂²/∂u² = 2 R T W_j, ∂²/∂u∂T = 2 R W_j u_j.
         for j in 0..self.points {
             let u = z[self.idx_u(j)];
-            w[j][(2 * n) * nloc + 2 * n] += 2.0 * self.r_weight * h * self.weights[j];
-            cpl[j][nx] += 2.0 * self.r_weight * self.weights[j] * u / kk;
+            w[j][(2 * n) * nloc + 2 * n] += 2.0 * self.r_weight * t * self.weights[j];
+            cpl[j][nx] += 2.0 * self.r_weight * self.weights[j] * u;
         }
         // Convexify per point: the block over (x_j, u_j, T) with this point's share of
         // the T coupling, eigenvalues replaced by max(|λ|, ε); the sum over points of
@@ -566,6 +601,12 @@ impl Nlp for Transcription {
             format!("|y| <= {} m", self.limits.position)
         } else if i == n + 1 {
             format!("|y'| <= {} m/s", self.limits.velocity)
+        } else if i > n + 1 && i <= 2 * n + 1 {
+            format!(
+                "|theta{}'| <= {} rad/s",
+                i - n - 1,
+                self.rate_limit.unwrap_or(f64::INFINITY)
+            )
         } else {
             format!("state {i} bound")
         }
@@ -589,6 +630,29 @@ impl Nlp for Transcription {
         };
         format!("dynamics defect of state {i} in interval {interval}")
     }
+}
+
+/// σ normalised to sum 1; bad entries become the mean of the good ones.
+fn normalise_fractions(fr: &[f64]) -> Vec<f64> {
+    if fr.is_empty() {
+        return vec![1.0];
+    }
+    let good: Vec<f64> = fr
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let mean = if good.is_empty() {
+        1.0
+    } else {
+        good.iter().sum::<f64>() / good.len() as f64
+    };
+    let v: Vec<f64> = fr
+        .iter()
+        .map(|&x| if x.is_finite() && x > 0.0 { x } else { mean })
+        .collect();
+    let s: f64 = v.iter().sum();
+    v.into_iter().map(|x| x / s).collect()
 }
 
 /// Local variables (θ, θ̇, u) of a point, as offsets in its (x, u) block.

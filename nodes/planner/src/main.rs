@@ -30,6 +30,11 @@ usage: pendulum-planner --rig FILE [options]
   --R R               input weight (default 0.1)
   --intervals N       collocation intervals (default 60)
   --scheme S          hermite-simpson (default) or trapezoidal
+  --max-rate W        bound on every |joint rate| [rad/s] (default 20; 0: free)
+  --refinements K     mesh refinement rounds (default 0)
+  --lq-q Q,..         TVLQR weights: diagonal of Q, 2N+3 values (default 200 on y and the
+                      angles, 1 on the rates, 10 on int y)
+  --lq-r R            TVLQR input weight (default 0.1)
   --ns NAME           topic namespace (default cart_pendulum)
   --cache-dir DIR     plan cache (default $PENDULUM_PLAN_CACHE, $XDG_CACHE_HOME/pendulum/plans, ~/.cache/pendulum/plans)
   --no-cache          always plan
@@ -148,6 +153,18 @@ fn run() -> anyhow::Result<()> {
     let mut req = PlanRequest::new(&rig, &from, &to);
     req.r_weight = args.get("R", 0.1)?;
     req.intervals = args.get("intervals", req.intervals)?;
+    let rate: f64 = args.get(
+        "max-rate",
+        pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE,
+    )?;
+    req.max_joint_rate = (rate > 0.0).then_some(rate);
+    req.max_refinements = args.get("refinements", 0)?;
+    let lq_q = args.opt("lq-q");
+    let lq_r: Option<f64> = match args.opt("lq-r") {
+        None => None,
+        Some(t) => Some(t.parse().with_context(|| format!("--lq-r {t:?}"))?),
+    };
+    let weights = LqWeights::from_options(n, lq_q.as_deref(), lq_r).map_err(anyhow::Error::msg)?;
     if let Some(s) = args.opt("scheme") {
         req.scheme = s.parse().map_err(|e: String| anyhow::anyhow!(e))?;
     }
@@ -165,7 +182,7 @@ fn run() -> anyhow::Result<()> {
         text,
         rig,
         cache,
-        weights: LqWeights::default_for(n),
+        weights,
     };
     let shutdown = Shutdown::install()?;
     let env = RosEnv::from_env()?;

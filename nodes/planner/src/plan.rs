@@ -6,13 +6,13 @@ use pendulum_msgs::{Header, Plan as PlanMsg};
 use serde::{Deserialize, Serialize};
 
 use crate::collocation::Scheme;
-use crate::planner::{plan, PlanError, PlanRequest, StartReport};
+use crate::planner::{plan, MeshRound, PlanError, PlanRequest, StartReport};
 use crate::sqp::SqpStatus;
 use crate::tvlqr::{tvlqr, Gains, LqWeights};
 use crate::verify::{resimulate, Verification, VerifyOptions};
 
 /// Version of the plan format and algorithm; part of the cache key.
-pub const PLANNER_VERSION: &str = "pendulum_planner/1";
+pub const PLANNER_VERSION: &str = "pendulum_planner/2";
 
 /// A complete plan. Times \[s\]; states row per point `[y, θ, ẏ, θ̇, ∫y]` (SI);
 /// inputs u = ÿ [m/s^2]; gains K(t) rows (u = u* − K (x − x*)).
@@ -64,6 +64,12 @@ pub struct PlanFile {
     pub start: Vec<f64>,
     /// Target state (with the chosen turn directions).
     pub target: Vec<f64>,
+    /// The meshes of the refinement, coarse-to-fine solve first.
+    #[serde(default)]
+    pub mesh: Vec<MeshRound>,
+    /// Largest local error of an interval of the final mesh (m, rad; rates × 0.1 s).
+    #[serde(default)]
+    pub max_local_error: Option<f64>,
     /// Re-simulation check (None if the solve did not converge).
     pub verification: Option<Verification>,
     /// LQ weights of the gains.
@@ -168,6 +174,8 @@ pub fn make_plan(
         inputs: sol.inputs,
         start: sol.start,
         target: sol.target,
+        mesh: sol.mesh,
+        max_local_error: sol.max_local_error,
         verification,
         weights: weights.clone(),
         gains,

@@ -28,6 +28,9 @@
 use pendulum_model::{CartLimits, CartPendulum, Equilibrium, Rig};
 use serde::{Deserialize, Serialize};
 
+use nalgebra::DVector;
+use pendulum_model::{dopri5, Dopri5Options};
+
 use crate::collocation::{Scheme, Transcription};
 use crate::sqp::{self, Nlp, SqpOptions, SqpResult, SqpStatus};
 
@@ -82,12 +85,49 @@ pub struct PlanRequest {
     pub directions: Option<Vec<i8>>,
     /// Iteration limit of each SQP run.
     pub max_iter: usize,
+    /// Mesh refinement: largest accepted local error of an interval (see
+    /// [`local_errors`]; 0 switches refinement off).
+    #[serde(default = "default_mesh_tolerance")]
+    pub mesh_tolerance: f64,
+    /// Mesh refinement: most refinement rounds after the fine solve.
+    #[serde(default = "default_max_refinements")]
+    pub max_refinements: usize,
+    /// Mesh refinement: most intervals of a refined mesh.
+    #[serde(default = "default_max_intervals")]
+    pub max_intervals: usize,
+    /// Bound on every joint rate |θ̇_i| [rad/s] (None: free).
+    #[serde(default)]
+    pub max_joint_rate: Option<f64>,
+}
+
+/// Joint-rate bound [rad/s] the planner node and `pendulum plan` use by default. Without
+/// it the triple swing-up's optimum "whips" links at up to 48 rad/s inside single
+/// intervals (local errors up to 0.8 at 100 intervals) and the 2-DOF controller
+/// cannot track the plan even on the exact model; with 20 rad/s the local error is 0.05
+/// and the tracking error on the exact model stays below 2° (measured, triple swing-up,
+/// R = 0.1, 100 intervals).
+pub const SWINGUP_MAX_JOINT_RATE: f64 = 20.0;
+
+fn default_mesh_tolerance() -> f64 {
+    1e-4
+}
+/// Off by default: measured on the triple swing-up (R = 0.1, |θ̇| ≤ 20 rad/s), the
+/// solve on the refined mesh (100 → 128 intervals) ran into the iteration limit (300 and
+/// 1000 iterations) from the interpolated solution, moving T from 3.83 s towards 3.65 s:
+/// the finer mesh is a different problem whose optimum the SQP does not reach from there.
+fn default_max_refinements() -> usize {
+    0
+}
+fn default_max_intervals() -> usize {
+    600
 }
 
 impl PlanRequest {
     /// Defaults for a transition on `rig`: R = 0, Hermite–Simpson with 60 intervals,
     /// the rig's limits, T ∈ [0.2, 15] s, coarse grid 30, one duration guess of 2.5 s, no
-    /// random starts, seed 1, homotopy from R = 0.1, 1000 SQP iterations per solve.
+    /// random starts, seed 1, homotopy from R = 0.1, 1000 SQP iterations per solve; no
+    /// joint-rate bound; mesh refinement off (0 rounds; tolerance 1e-4, 600 intervals
+    /// when switched on).
     pub fn new(rig: &Rig, from: &str, to: &str) -> Self {
         Self {
             from: from.into(),
@@ -104,6 +144,10 @@ impl PlanRequest {
             homotopy_r: 0.1,
             directions: None,
             max_iter: 1000,
+            mesh_tolerance: default_mesh_tolerance(),
+            max_refinements: default_max_refinements(),
+            max_intervals: default_max_intervals(),
+            max_joint_rate: None,
         }
     }
 }
@@ -168,6 +212,31 @@ pub struct Solution {
     pub scheme: Scheme,
     /// Intervals of the solution grid.
     pub intervals: usize,
+    /// The meshes solved after the coarse stage, in order (the last is the result's).
+    pub mesh: Vec<MeshRound>,
+    /// Largest local error of an interval of the result's mesh ([`local_errors`]; None
+    /// if not computed or not finite).
+    pub max_local_error: Option<f64>,
+}
+
+/// One mesh of the refinement (for the report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshRound {
+    /// Intervals of the mesh.
+    pub intervals: usize,
+    /// Shortest interval \[s\].
+    pub h_min: f64,
+    /// Longest interval \[s\].
+    pub h_max: f64,
+    /// Status of its solve.
+    pub status: SqpStatus,
+    /// SQP iterations of its solve.
+    pub iterations: usize,
+    /// T of its solution \[s\].
+    pub duration: f64,
+    /// Largest local error of its intervals ([`local_errors`]; m, rad; None if its solve
+    /// failed or an interval could not be integrated).
+    pub max_local_error: Option<f64>,
 }
 
 /// Checks the mass matrix at the start and target angles and at a few others:
@@ -287,23 +356,108 @@ fn initial_guess(tr: &Transcription, t: f64, rng: Option<&mut Rng>) -> Vec<f64> 
     })
 }
 
-/// Interpolates a solution of `from` onto the grid of `to` (states and inputs linearly
-/// in normalised time, same T), for mesh refinement.
+/// Interpolates a solution of `from` onto the grid of `to` (same T), as the scheme of
+/// `from` interpolates it ([`Scheme::state_into`], [`Scheme::input_at`]), for mesh
+/// refinement. Both meshes may be non-uniform.
 pub fn interpolate(from: &Transcription, z: &[f64], to: &Transcription) -> Vec<f64> {
     let (xs, us) = from.unpack(z);
-    let p = from.points();
     let t = z[from.idx_t()];
+    let times: Vec<f64> = (0..from.points()).map(|j| from.tau(j) * t).collect();
+    let derivs = point_derivatives(from.model(), &xs, &us);
+    let scheme = from.scheme();
+    let nx = from.state_dim();
     to.pack(t, |tau| {
-        let s = tau * (p - 1) as f64;
-        let j = (s.floor() as usize).min(p - 2);
-        let w = s - j as f64;
-        let x = xs[j]
-            .iter()
-            .zip(&xs[j + 1])
-            .map(|(a, b)| a + w * (b - a))
-            .collect();
-        (x, us[j] + w * (us[j + 1] - us[j]))
+        let mut x = vec![0.0; nx];
+        scheme.state_into(&times, &xs, &derivs, tau * t, &mut x);
+        (x, scheme.input_at(&times, &us, tau * t))
     })
+}
+
+/// f(x_j, u_j) at every point (NaN rows where the model refuses the state).
+fn point_derivatives(model: &CartPendulum, xs: &[Vec<f64>], us: &[f64]) -> Vec<Vec<f64>> {
+    xs.iter()
+        .zip(us)
+        .map(|(x, &u)| {
+            let mut f = vec![0.0; x.len()];
+            if model.derivative_into(x, u, &mut f).is_err() {
+                f.iter_mut().for_each(|v| *v = f64::NAN);
+            }
+            f
+        })
+        .collect()
+}
+
+/// Time scale \[s\] by which rate errors are weighted against position errors in
+/// [`local_errors`]: an error of 1 rad/s counts as 0.1 rad.
+pub const RATE_ERROR_WEIGHT: f64 = 0.1;
+
+/// Local error of every interval of a solution (length K): the state at the interval's
+/// end knot minus the state reached by integrating the dynamics from its start knot with
+/// the scheme's input interpolant (Dormand–Prince, rtol 1e-10), as
+/// `max(|δy|, |δθ_i|, |δ∫y|, 0.1 s·|δẏ|, 0.1 s·|δθ̇_i|)` (m, rad). This is the error the
+/// transcription makes in one interval; the re-simulation of the whole plan compounds it
+/// by the open-loop instability. An interval the integrator cannot cross counts as ∞.
+pub fn local_errors(tr: &Transcription, z: &[f64]) -> Vec<f64> {
+    let (xs, us) = tr.unpack(z);
+    let t = z[tr.idx_t()];
+    let times: Vec<f64> = (0..tr.points()).map(|j| tr.tau(j) * t).collect();
+    let scheme = tr.scheme();
+    let step = scheme.step();
+    let n = tr.model().n_links();
+    let opts = Dopri5Options {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    (0..tr.intervals())
+        .map(|k| {
+            let (a, b) = (k * step, k * step + step);
+            let x0 = DVector::from_column_slice(&xs[a]);
+            let u = |tt: f64| scheme.input_at(&times, &us, tt);
+            match dopri5(
+                |tt, x: &DVector<f64>| tr.model().derivative(x, u(tt)),
+                times[a],
+                &x0,
+                times[b],
+                &opts,
+            ) {
+                Ok((x1, _)) => (0..x1.len())
+                    .map(|i| {
+                        let d = (x1[i] - xs[b][i]).abs();
+                        let rate = i > n && i <= 2 * n + 1;
+                        if rate {
+                            RATE_ERROR_WEIGHT * d
+                        } else {
+                            d
+                        }
+                    })
+                    .fold(0.0, f64::max),
+                Err(_) => f64::INFINITY,
+            }
+        })
+        .map(|e| if e.is_nan() { f64::INFINITY } else { e })
+        .collect()
+}
+
+/// The refined mesh fractions: every interval whose local error e exceeds `tol` is cut
+/// into ⌈(e/tol)^(1/4)⌉ (at most 8) equal parts (the Hermite–Simpson local error falls
+/// as h⁵ for smooth solutions, h⁴ is the cautious assumption); the others are kept.
+pub fn refine_mesh(fractions: &[f64], errors: &[f64], tol: f64) -> Vec<f64> {
+    let mut out = Vec::with_capacity(fractions.len() * 2);
+    for (&f, &e) in fractions.iter().zip(errors) {
+        let parts = if e > tol {
+            let r = if e.is_finite() {
+                (e / tol).powf(0.25)
+            } else {
+                8.0
+            };
+            (r.ceil() as usize).clamp(2, 8)
+        } else {
+            1
+        };
+        out.extend(std::iter::repeat_n(f / parts as f64, parts));
+    }
+    out
 }
 
 fn sqp_options(req: &PlanRequest) -> SqpOptions {
@@ -395,7 +549,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
     for dirs in &patterns {
         let (xa, xb) = boundary_states(&from, &to, dirs);
         let make = |k: usize, r: f64| {
-            Transcription::new(
+            let mut tr = Transcription::new(
                 model.clone(),
                 req.scheme,
                 k,
@@ -404,7 +558,9 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
                 req.limits,
                 r,
                 req.t_bounds,
-            )
+            );
+            tr.set_rate_limit(req.max_joint_rate);
+            tr
         };
         for &tg in &req.duration_guesses {
             for pert in 0..=req.random_starts {
@@ -464,7 +620,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         ));
     };
     let (xa, xb) = boundary_states(&from, &to, &dirs);
-    let fine = Transcription::new(
+    let mut fine = Transcription::new(
         model.clone(),
         req.scheme,
         req.intervals,
@@ -474,7 +630,8 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         req.r_weight,
         req.t_bounds,
     );
-    let (final_tr, final_res) = if req.intervals == req.coarse_intervals {
+    fine.set_rate_limit(req.max_joint_rate);
+    let (mut final_tr, mut final_res) = if req.intervals == req.coarse_intervals {
         (coarse_tr, coarse)
     } else {
         let z0 = interpolate(&coarse_tr, &coarse.z, &fine);
@@ -483,6 +640,49 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         qp_iter += res.qp_iterations;
         (fine, res)
     };
+    // Mesh refinement: cut the intervals whose local error is too large and solve again,
+    // warm-started from the interpolated solution, until every interval is accurate, the
+    // rounds or intervals run out, or a solve fails (then the last good mesh is kept).
+    let mut errors = local_errors(&final_tr, &final_res.z);
+    let mut mesh = vec![mesh_round(&final_tr, &final_res, &errors)];
+    let mut round = 0;
+    while req.mesh_tolerance > 0.0
+        && round < req.max_refinements
+        && final_res.status.converged()
+        && errors.iter().fold(0.0, |a: f64, &b| a.max(b)) > req.mesh_tolerance
+    {
+        round += 1;
+        let fr = refine_mesh(final_tr.fractions(), &errors, req.mesh_tolerance);
+        if fr.len() > req.max_intervals {
+            break;
+        }
+        let (xa, xb) = final_tr.boundary();
+        let mut tr = Transcription::with_mesh(
+            model.clone(),
+            req.scheme,
+            &fr,
+            xa.to_vec(),
+            xb.to_vec(),
+            req.limits,
+            req.r_weight,
+            req.t_bounds,
+        );
+        tr.set_rate_limit(req.max_joint_rate);
+        let z0 = interpolate(&final_tr, &final_res.z, &tr);
+        let res = sqp::solve(&tr, &z0, None, &opts);
+        total_iter += res.iterations;
+        qp_iter += res.qp_iterations;
+        let e = if res.status.converged() {
+            local_errors(&tr, &res.z)
+        } else {
+            vec![f64::INFINITY; tr.intervals()]
+        };
+        mesh.push(mesh_round(&tr, &res, &e));
+        if !res.status.converged() {
+            break;
+        }
+        (final_tr, final_res, errors) = (tr, res, e);
+    }
     let s = &starts[idx];
     let chosen = format!(
         "lowest coarse-grid cost of {} starts: directions {:?}, T guess {} s, perturbation {} (coarse T = {:.4} s, cost {:.5})",
@@ -493,9 +693,31 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         s.duration,
         s.objective
     );
-    Ok(solution_from(
-        &final_tr, &final_res, total_iter, qp_iter, chosen, starts,
-    ))
+    let mut sol = solution_from(&final_tr, &final_res, total_iter, qp_iter, chosen, starts);
+    sol.max_local_error = max_finite(&errors);
+    sol.mesh = mesh;
+    Ok(sol)
+}
+
+fn mesh_round(tr: &Transcription, res: &SqpResult, errors: &[f64]) -> MeshRound {
+    let t = res.z[tr.idx_t()];
+    let fr = tr.fractions();
+    MeshRound {
+        intervals: tr.intervals(),
+        h_min: fr.iter().fold(f64::INFINITY, |a, &b| a.min(b)) * t,
+        h_max: fr.iter().fold(0.0, |a: f64, &b| a.max(b)) * t,
+        status: res.status.clone(),
+        iterations: res.iterations,
+        duration: t,
+        max_local_error: max_finite(errors),
+    }
+}
+
+/// The largest entry, if every entry is finite.
+fn max_finite(v: &[f64]) -> Option<f64> {
+    v.iter()
+        .all(|e| e.is_finite())
+        .then(|| v.iter().fold(0.0, |a: f64, &b| a.max(b)))
 }
 
 fn solution_from(
@@ -529,5 +751,7 @@ fn solution_from(
         starts,
         scheme: tr.scheme(),
         intervals: tr.intervals(),
+        mesh: Vec::new(),
+        max_local_error: None,
     }
 }

@@ -123,6 +123,11 @@ pub struct SqpOptions {
     pub tol_primal: f64,
     /// Dual (stationarity and complementarity) tolerance, relative to max(1, ‖λ‖∞).
     pub tol_dual: f64,
+    /// Acceptable dual tolerance: when no step makes progress any more (the line search
+    /// fails) at a point that meets `tol_primal` and this dual tolerance, the run ends as
+    /// [`SqpStatus::Acceptable`] (IPOPT's "solved to acceptable level") instead of
+    /// [`SqpStatus::LineSearchFailed`].
+    pub tol_dual_acceptable: f64,
     /// Initial ℓ1 merit penalty ν.
     pub merit_penalty: f64,
     /// Largest elastic penalty ν before the problem is declared locally infeasible.
@@ -139,13 +144,14 @@ pub struct SqpOptions {
 }
 
 impl Default for SqpOptions {
-    /// 200 iterations, tol_primal 1e-8, tol_dual 1e-6, ν₀ = 10, ν_max = 1e5, Armijo 1e-4,
-    /// min step 1e-8, 200 QP iterations, augmented ρ = 1e3.
+    /// 200 iterations, tol_primal 1e-8, tol_dual 1e-6 (acceptable 1e-4), ν₀ = 10,
+    /// ν_max = 1e5, Armijo 1e-4, min step 1e-8, 200 QP iterations, augmented ρ = 1e3.
     fn default() -> Self {
         Self {
             max_iter: 200,
             tol_primal: 1e-8,
             tol_dual: 1e-6,
+            tol_dual_acceptable: 1e-4,
             merit_penalty: 10.0,
             max_penalty: 1e5,
             armijo: 1e-4,
@@ -161,6 +167,13 @@ impl Default for SqpOptions {
 pub enum SqpStatus {
     /// Primal, dual and complementarity tolerances met.
     Converged,
+    /// The primal tolerance and the acceptable dual tolerance
+    /// ([`SqpOptions::tol_dual_acceptable`]) met, the strict dual tolerance not, and no
+    /// step makes progress any more (the merit function is flat to rounding).
+    Acceptable {
+        /// Dual residual at the end (relative).
+        dual: f64,
+    },
     /// A stationary point of the constraint violation with ‖c‖ > 0: no feasible point
     /// nearby. `constraint` names the bound family (or constraint) with the largest
     /// multiplier mass in the feasibility problem, i.e. the one that blocks feasibility.
@@ -181,9 +194,9 @@ pub enum SqpStatus {
 }
 
 impl SqpStatus {
-    /// True for [`SqpStatus::Converged`].
+    /// True for [`SqpStatus::Converged`] and [`SqpStatus::Acceptable`].
     pub fn converged(&self) -> bool {
-        matches!(self, SqpStatus::Converged)
+        matches!(self, SqpStatus::Converged | SqpStatus::Acceptable { .. })
     }
 }
 
@@ -191,6 +204,9 @@ impl std::fmt::Display for SqpStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SqpStatus::Converged => write!(f, "converged"),
+            SqpStatus::Acceptable { dual } => {
+                write!(f, "converged to the acceptable level (dual {dual:.1e})")
+            }
             SqpStatus::Infeasible {
                 constraint,
                 violation,
@@ -1269,7 +1285,10 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             nlp.constraints(&z_trial, &mut c_trial);
             let f_trial = nlp.objective(&z_trial);
             let phi = f_trial + nu * l1_norm(&c_trial);
-            if phi.is_finite() && phi <= phi0 + opts.armijo * alpha * dphi.min(0.0) {
+            // Armijo, with a rounding allowance: near a solution φ changes by less than
+            // its rounding error and an exact comparison rejects every step.
+            let roundoff = 10.0 * f64::EPSILON * (1.0 + phi0.abs());
+            if phi.is_finite() && phi <= phi0 + opts.armijo * alpha * dphi.min(0.0) + roundoff {
                 z.clone_from(&z_trial);
                 c.clone_from(&c_trial);
                 f = f_trial;
@@ -1329,8 +1348,13 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         }
         if !accepted {
             history.push(log);
+            let status = if primal <= opts.tol_primal && dual_res <= opts.tol_dual_acceptable {
+                SqpStatus::Acceptable { dual: dual_res }
+            } else {
+                SqpStatus::LineSearchFailed
+            };
             return finish(
-                SqpStatus::LineSearchFailed,
+                status,
                 z,
                 lambda,
                 f,

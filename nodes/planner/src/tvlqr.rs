@@ -41,10 +41,44 @@ pub struct LqWeights {
 }
 
 impl LqWeights {
-    /// 100 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1 (SPEC §3: with R = 1 a
-    /// +5 % error on m3 diverged after a fast swing-up, with R = 0.1 it passed).
+    /// The weights with Q's diagonal from `q_text` (comma-separated, 2N+3 values) and/or
+    /// R from `r`, the others from [`Self::default_for`]; the message names what is wrong.
+    pub fn from_options(
+        n_links: usize,
+        q_text: Option<&str>,
+        r: Option<f64>,
+    ) -> Result<Self, String> {
+        let mut w = Self::default_for(n_links);
+        if let Some(t) = q_text {
+            w.q = t
+                .split(',')
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| format!("Q diagonal {t:?}: {e}"))?;
+            if w.q.len() != 2 * n_links + 3 {
+                return Err(format!(
+                    "Q diagonal {t:?}: {} values, the rig needs {}",
+                    w.q.len(),
+                    2 * n_links + 3
+                ));
+            }
+        }
+        if let Some(r) = r {
+            w.r = r;
+        }
+        if w.r.is_nan() || w.r <= 0.0 || w.q.iter().any(|q| q.is_nan() || *q < 0.0) {
+            return Err(format!("weights: need Q >= 0 and R > 0, got R = {}", w.r));
+        }
+        Ok(w)
+    }
+
+    /// 200 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1. SPEC §3: with R = 1 a
+    /// +5 % error on m3 diverged after a fast swing-up, with R = 0.1 it passed. Measured
+    /// (`pendulum sweep`, triple swing-up with |θ̇| ≤ 20 rad/s, 100 intervals, 200 runs
+    /// at ±5 % parameter error, ±1° start, 1 count noise): Q = 100 → 92.5 % success,
+    /// 200 → 97 %, 300 → 95 %, 1000 → 30.5 %; rate weights 10 → 36 % (of 100).
     pub fn default_for(n_links: usize) -> Self {
-        let mut q = vec![100.0; n_links + 1];
+        let mut q = vec![200.0; n_links + 1];
         q.extend(vec![1.0; n_links + 1]);
         q.push(10.0);
         Self { q, r: 0.1 }
@@ -70,7 +104,8 @@ pub struct Gains {
     pub evaluations: usize,
 }
 
-/// The scheme's state interpolant at t.
+/// The scheme's state interpolant at t ([`Scheme::state_into`] with the knot derivatives
+/// evaluated here; for many evaluations precompute them instead).
 pub fn state_at(
     model: &CartPendulum,
     scheme: Scheme,
@@ -79,32 +114,20 @@ pub fn state_at(
     inputs: &[f64],
     t: f64,
 ) -> DVector<f64> {
-    let p = times.len();
-    let t = t.clamp(times[0], times[p - 1]);
-    let step = match scheme {
-        Scheme::Trapezoidal => 1,
-        Scheme::HermiteSimpson => 2,
+    let (a, b, _) = scheme.interval(times, t);
+    let f = |j: usize| {
+        model
+            .derivative(&DVector::from_column_slice(&states[j]), inputs[j])
+            .iter()
+            .copied()
+            .collect::<Vec<f64>>()
     };
-    let j = times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1;
-    let a = (j / step * step).min(p - 1 - step);
-    let b = a + step;
-    let h = times[b] - times[a];
-    let s = t - times[a];
-    let xa = DVector::from_column_slice(&states[a]);
-    let xb = DVector::from_column_slice(&states[b]);
-    let fa = model.derivative(&xa, inputs[a]);
-    let fb = model.derivative(&xb, inputs[b]);
-    match scheme {
-        Scheme::Trapezoidal => &xa + &fa * s + (&fb - &fa) * (s * s / (2.0 * h)),
-        Scheme::HermiteSimpson => {
-            let tau = s / h;
-            let (t2, t3) = (tau * tau, tau * tau * tau);
-            &xa * (2.0 * t3 - 3.0 * t2 + 1.0)
-                + &fa * (h * (t3 - 2.0 * t2 + tau))
-                + &xb * (-2.0 * t3 + 3.0 * t2)
-                + &fb * (h * (t3 - t2))
-        }
-    }
+    let mut derivs = vec![Vec::new(); times.len()];
+    derivs[a] = f(a);
+    derivs[b] = f(b);
+    let mut out = vec![0.0; states[a].len()];
+    scheme.state_into(times, states, &derivs, t, &mut out);
+    DVector::from_vec(out)
 }
 
 fn pack(p: &DMatrix<f64>) -> DVector<f64> {

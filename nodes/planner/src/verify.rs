@@ -58,32 +58,9 @@ pub struct Verification {
 }
 
 /// The input at time t \[s\] of a plan (points `times`, `inputs`) as the scheme interpolates
-/// it; clamped to [0, T].
+/// it; clamped to [0, T] ([`Scheme::input_at`]).
 pub fn input_at(scheme: Scheme, times: &[f64], inputs: &[f64], t: f64) -> f64 {
-    let p = times.len();
-    if p == 0 {
-        return 0.0;
-    }
-    if p == 1 {
-        return inputs[0];
-    }
-    let t = t.clamp(times[0], times[p - 1]);
-    match scheme {
-        Scheme::Trapezoidal => {
-            let j = times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1;
-            let w = (t - times[j]) / (times[j + 1] - times[j]);
-            inputs[j] + w * (inputs[j + 1] - inputs[j])
-        }
-        Scheme::HermiteSimpson => {
-            let k = ((times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1) / 2).min((p - 3) / 2);
-            let (a, m, b) = (2 * k, 2 * k + 1, 2 * k + 2);
-            let h = times[b] - times[a];
-            let s = (t - times[a]) / h;
-            // Lagrange quadratic through s = 0, 1/2, 1
-            let (ua, um, ub) = (inputs[a], inputs[m], inputs[b]);
-            ua * 2.0 * (s - 0.5) * (s - 1.0) - um * 4.0 * s * (s - 1.0) + ub * 2.0 * s * (s - 0.5)
-        }
-    }
+    scheme.input_at(times, inputs, t)
 }
 
 /// Re-simulates `inputs` (interpolated per `scheme`) from `states[0]` and compares with

@@ -8,7 +8,7 @@ use pendulum_planner::collocation::{Scheme, Transcription};
 use pendulum_planner::planner::boundary_states;
 use pendulum_planner::sqp::Nlp;
 
-fn transcription(rig: &str, scheme: Scheme) -> Transcription {
+fn transcription(rig: &str, scheme: Scheme, fractions: &[f64]) -> Transcription {
     let rig = Rig::from_yaml_str(rig).unwrap();
     let n = rig.links.len();
     let (a, b) = boundary_states(
@@ -16,10 +16,10 @@ fn transcription(rig: &str, scheme: Scheme) -> Transcription {
         &Equilibrium::upright(n),
         &[1, -1, 1],
     );
-    let mut tr = Transcription::new(
+    let mut tr = Transcription::with_mesh(
         CartPendulum::new(&rig).unwrap(),
         scheme,
-        4,
+        fractions,
         a,
         b,
         rig.limits,
@@ -115,7 +115,31 @@ fn check(tr: &Transcription) {
 fn derivatives_match_finite_differences() {
     for rig in [builtin::SINGLE, builtin::DOUBLE, builtin::TRIPLE_TABLE2] {
         for scheme in [Scheme::HermiteSimpson, Scheme::Trapezoidal] {
-            check(&transcription(rig, scheme));
+            check(&transcription(rig, scheme, &[1.0; 4]));
         }
+    }
+}
+
+/// The same on a non-uniform mesh (the planner's refined meshes): interval lengths
+/// 0.1 : 0.4 : 0.2 : 0.3 of T.
+#[test]
+fn derivatives_match_finite_differences_on_a_non_uniform_mesh() {
+    for scheme in [Scheme::HermiteSimpson, Scheme::Trapezoidal] {
+        let tr = transcription(builtin::TRIPLE_TABLE2, scheme, &[0.1, 0.4, 0.2, 0.3]);
+        assert_eq!(tr.intervals(), 4);
+        let fr = tr.fractions();
+        assert!((fr.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        // knots at the cumulative fractions, midpoints halfway (Hermite–Simpson)
+        let knot = |k: usize| match scheme {
+            Scheme::HermiteSimpson => 2 * k,
+            Scheme::Trapezoidal => k,
+        };
+        for (k, want) in [(1, 0.1), (2, 0.5), (3, 0.7), (4, 1.0)] {
+            assert!((tr.tau(knot(k)) - want).abs() < 1e-15, "knot {k}");
+        }
+        if scheme == Scheme::HermiteSimpson {
+            assert!((tr.tau(3) - 0.3).abs() < 1e-15);
+        }
+        check(&tr);
     }
 }
