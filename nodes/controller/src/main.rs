@@ -339,7 +339,7 @@ fn run() -> anyhow::Result<()> {
                 .publish(command(&map, out, *seq, answers, header))
                 .map_err(|e| anyhow::anyhow!("publish command: {e}"))
         };
-    while !shutdown.requested() && !(finished && !hold_after_finish) {
+    while (hold_after_finish || !finished) && !shutdown.requested() {
         if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
             if e.kind() == std::io::ErrorKind::Interrupted {
                 continue;
