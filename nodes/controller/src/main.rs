@@ -48,6 +48,10 @@ usage: pendulum-controller --rig FILE [options]
                          until SIGINT (a launch script stops the simulator first, so the
                          recording ends with the pendulum still balanced)";
 
+/// Wall-clock wait for a joint state before a sample is answered with the last command
+/// (see the loop).
+const HOLD_AFTER: Duration = Duration::from_millis(50);
+
 const SAMPLES: Token = Token(0);
 const STATES: Token = Token(1);
 const PLANS: Token = Token(2);
@@ -332,6 +336,13 @@ fn run() -> anyhow::Result<()> {
     let mut answered: u32 = 0;
     let mut reported_fault = false;
     let mut finished = false;
+    // The last command sent, and since when (wall clock) the newest sample has waited for an
+    // answer: see the hold below.
+    let mut last_out = ControlOutput {
+        u: 0.0,
+        armed: false,
+    };
+    let mut pending: Option<(u32, Instant)> = None;
     let publish =
         |out: ControlOutput, answers: u32, header: &Header, seq: &mut u32| -> anyhow::Result<()> {
             *seq = seq.wrapping_add(1);
@@ -340,7 +351,7 @@ fn run() -> anyhow::Result<()> {
                 .map_err(|e| anyhow::anyhow!("publish command: {e}"))
         };
     while (hold_after_finish || !finished) && !shutdown.requested() {
-        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
+        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(20))) {
             if e.kind() == std::io::ErrorKind::Interrupted {
                 continue;
             }
@@ -445,6 +456,7 @@ fn run() -> anyhow::Result<()> {
                 }
             };
             answered = answers;
+            last_out = out;
             publish(out, answers, &js.header, &mut seq)?;
         }
         // No joint state for the newest sample for too long: the estimator is gone.
@@ -459,16 +471,40 @@ fn run() -> anyhow::Result<()> {
                     if let Some((_, _, status_pub)) = &swingup_io {
                         let _ = status_pub.publish(status_msg(h, &o, c));
                     }
+                    if !finished && s.finished(t, &o) {
+                        finished = true;
+                        eprintln!(
+                            "pendulum-controller: run finished at t = {t:.3} s in mode {} (no joint state)",
+                            o.mode.name()
+                        );
+                    }
                     answered = *sample_seq;
-                    publish(
-                        ControlOutput {
-                            u: o.u,
-                            armed: o.armed,
-                        },
-                        *sample_seq,
-                        h,
-                        &mut seq,
-                    )?;
+                    last_out = ControlOutput {
+                        u: o.u,
+                        armed: o.armed,
+                    };
+                    publish(last_out, *sample_seq, h, &mut seq)?;
+                }
+            }
+        }
+        // A sample that has waited HOLD_AFTER (wall clock) without a joint state: answer it
+        // with the last command, as the unit would hold it. On a unit or a real-time
+        // simulator the next samples keep coming and the stale check above acts (in sample
+        // time) long before; in lockstep the simulator waits for this answer, so without it
+        // a dead estimator would stop the clock and the state timeout could never expire.
+        if let (Law::Swingup(s), Some((h, sample_seq))) = (&law, &newest_sample) {
+            if *sample_seq == answered || s.ctrl.as_ref().is_none_or(|c| c.mode() == Mode::Idle) {
+                pending = None;
+            } else {
+                match pending {
+                    Some((p, since)) if p == *sample_seq => {
+                        if since.elapsed() >= HOLD_AFTER {
+                            answered = *sample_seq;
+                            publish(last_out, *sample_seq, h, &mut seq)?;
+                            pending = None;
+                        }
+                    }
+                    _ => pending = Some((*sample_seq, Instant::now())),
                 }
             }
         }

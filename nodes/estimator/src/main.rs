@@ -6,7 +6,8 @@ use pendulum_estimator::{Estimator, EstimatorConfig};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{
-    DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpCommand, RcpSample,
+    ControllerStatus, DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpCommand,
+    RcpSample,
 };
 use pendulum_ros::args::Args;
 use pendulum_ros::mio1::{Events, Interest, Poll, Token};
@@ -20,7 +21,11 @@ usage: pendulum-estimator --rig FILE [options]
   --channels FILE     channel map (YAML); default: cart on encoder 0, links on 1..
   --ns NAME           topic namespace (default cart_pendulum)
   --rate HZ           the unit's sample rate (default 1000)
-  --bandwidth HZ      observer bandwidth (default 30)";
+  --bandwidth HZ      observer bandwidth (default 30)
+  --fault-exit-after S  fault injection: exit abruptly on the first sample stamped S s or
+                      more after the swing-up started (the controller's status first shows
+                      two-dof or feedforward): the estimator 'dies' mid-swing-up, for the
+                      controller's state-timeout test";
 
 fn main() -> std::process::ExitCode {
     match run() {
@@ -36,6 +41,13 @@ fn run() -> anyhow::Result<()> {
     let mut args = Args::from_env(&[], USAGE)?;
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
+    let fault_exit_after: Option<f64> = match args.opt("fault-exit-after") {
+        None => None,
+        Some(t) => Some(
+            t.parse()
+                .map_err(|e| anyhow::anyhow!("--fault-exit-after {t:?}: {e}"))?,
+        ),
+    };
     let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
     let d = EstimatorConfig::default();
     let cfg = EstimatorConfig {
@@ -60,6 +72,14 @@ fn run() -> anyhow::Result<()> {
     let mut sample_sub = node.subscription::<RcpSample>(&topics.sample(), &stream)?;
     // The commands, for the acceleration the model-based filter is driven by.
     let mut command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
+    // Fault injection only: when the swing-up started (sample time).
+    let status_sub = match fault_exit_after {
+        Some(_) => {
+            Some(node.subscription::<ControllerStatus>(&topics.controller_status(), &stream)?)
+        }
+        None => None,
+    };
+    let mut swingup_start: Option<f64> = None;
     let state_pub = node.publisher::<JointState>(&topics.joint_states(), &stream)?;
     let diag_pub =
         node.publisher::<DiagnosticArray>(topics::DIAGNOSTICS, &qos::default_profile())?;
@@ -104,6 +124,25 @@ fn run() -> anyhow::Result<()> {
                 gaps += sample.sequence.wrapping_sub(l).saturating_sub(1) as u64;
             }
             last_seq = Some(sample.sequence);
+            if let Some(sub) = &status_sub {
+                while let Ok(Some((st, _))) = sub.take() {
+                    if swingup_start.is_none() && (st.mode == "two-dof" || st.mode == "feedforward")
+                    {
+                        swingup_start = Some(st.header.stamp.as_secs_f64() - st.plan_time);
+                    }
+                }
+            }
+            let t = sample.header.stamp.as_secs_f64();
+            if let (Some(after), Some(t0)) = (fault_exit_after, swingup_start) {
+                if t - t0 >= after - 1e-9 {
+                    eprintln!(
+                        "pendulum-estimator: fault injection: exiting at sample {} (t = {t:.3} s, {:.3} s into the swing-up)",
+                        sample.sequence,
+                        t - t0
+                    );
+                    std::process::exit(3);
+                }
+            }
             // A command published just before this sample may be waiting.
             while let Ok(Some((c, _))) = command_sub.take() {
                 est.command(&c);
