@@ -1,0 +1,76 @@
+//! # pendulum_identify — the rig's model parameters from recorded runs
+//!
+//! Fits the N-link cart pendulum model (`pendulum_model::chain`) to recorded encoder angles,
+//! with the recorded cart acceleration as the input, and writes the result as a rig file.
+//!
+//! * [`combos`]: what is identifiable with u = ÿ as the input (paper 1's h-combinations and
+//!   the joint frictions, up to one overall scale), the fitted parametrisation and the mapping
+//!   back to a rig file (a documented convention for what is not identifiable).
+//! * [`data`]: experiments from recordings (`rcp/sample` encoder counts, `rcp/command` inputs).
+//! * [`fit`]: simulation output error by multiple shooting, Levenberg–Marquardt with exact
+//!   Jacobians (forward-mode dual numbers, [`dual`], through the RK4 steps), standard errors and
+//!   95 % intervals from the Jacobian at the optimum, per-experiment identifiability, refusal
+//!   of parameters the data do not excite.
+//! * [`validate`]: open-loop replay of a held-out run on a model, and when it parts from the
+//!   recording.
+//! * [`excite`]: excitation signals (windowed multisine of the cart position within the rail,
+//!   velocity and acceleration limits) for the `pendulum-exciter` node.
+//!
+//! Pure library: no I/O, clocks or threads; time is an argument; progress goes to a callback.
+
+#![warn(missing_docs)]
+
+pub mod combos;
+pub mod data;
+pub mod dual;
+pub mod excite;
+pub mod fit;
+pub mod validate;
+
+pub use combos::{Combos, ParamKind};
+pub use data::{bag_namespace, Experiment};
+pub use excite::{Multisine, MultisineSpec};
+pub use fit::{identify, FitOptions, FitReport, ParamEstimate, Progress};
+pub use validate::{validate, ValidationReport};
+
+/// Why identification (or a step of it) failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IdentError {
+    /// A recording lacks a topic the fit needs.
+    #[error("{experiment}: no topic {topic} (needed for {what}); the recording has: {found}")]
+    MissingTopic {
+        /// Which experiment (bag).
+        experiment: String,
+        /// The missing topic.
+        topic: String,
+        /// What it is needed for.
+        what: String,
+        /// The topics present.
+        found: String,
+    },
+    /// The data of an experiment are unusable.
+    #[error("{experiment}: {why}")]
+    BadData {
+        /// Which experiment.
+        experiment: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// The experiments do not excite the model enough to identify anything (or a named
+    /// parameter).
+    #[error("too little excitation: {0}")]
+    TooLittleExcitation(String),
+    /// A rig file or option is invalid.
+    #[error("rig: {0}")]
+    Rig(String),
+    /// The identified combinations have no physical realisation (or a fitted value is
+    /// non-physical): no rig file is written.
+    #[error("non-physical result: {0}")]
+    NotPhysical(String),
+    /// Options out of range.
+    #[error("option: {0}")]
+    Options(String),
+    /// The model could not be simulated (mass matrix lost positive definiteness).
+    #[error("simulation failed: {0}")]
+    Simulation(String),
+}
