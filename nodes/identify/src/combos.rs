@@ -328,13 +328,7 @@ impl<S: Scalar> CombosS<S> {
     /// From f64 combinations.
     pub fn from_combos(c: &Combos) -> CombosS<S> {
         let f = |v: &[f64]| v.iter().map(|&x| S::cst(x)).collect::<Vec<S>>();
-        CombosS::new(
-            &f(&c.a_diag),
-            &f(&c.b),
-            &f(&c.c),
-            &f(&c.lengths),
-            c.gravity,
-        )
+        CombosS::new(&f(&c.a_diag), &f(&c.b), &f(&c.c), &f(&c.lengths), c.gravity)
     }
 
     /// Joint accelerations θ̈ \[rad/s²\] at relative angles θ \[rad\], rates θ̇ \[rad/s\]
@@ -487,7 +481,9 @@ mod tests {
             let n = rig.links.len();
             let mut seed = 7u64;
             let mut rnd = || {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
             };
             for _ in 0..50 {
@@ -498,7 +494,12 @@ mod tests {
                 let mut got = [0.0; MAX_LINKS];
                 assert!(cs.accelerations(&th, &thd, u, &mut got));
                 for i in 0..n {
-                    assert!((got[i] - want[i]).abs() < 1e-10, "{} vs {}", got[i], want[i]);
+                    assert!(
+                        (got[i] - want[i]).abs() < 1e-10,
+                        "{} vs {}",
+                        got[i],
+                        want[i]
+                    );
                 }
             }
         }

@@ -57,9 +57,12 @@ impl Experiment {
     pub fn motion_counts(&self) -> Vec<f64> {
         (0..self.n_links())
             .map(|i| {
-                let (lo, hi) = self.theta.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| {
-                    (a.0.min(r[i]), a.1.max(r[i]))
-                });
+                let (lo, hi) = self
+                    .theta
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| {
+                        (a.0.min(r[i]), a.1.max(r[i]))
+                    });
                 (hi - lo) / self.resolution[i]
             })
             .collect()
@@ -114,7 +117,8 @@ impl Experiment {
             }
         }
         let t0 = samples[0].unit_time_us as f64;
-        let dt_us = (samples[samples.len() - 1].unit_time_us as f64 - t0) / (samples.len() - 1) as f64;
+        let dt_us =
+            (samples[samples.len() - 1].unit_time_us as f64 - t0) / (samples.len() - 1) as f64;
         if !(dt_us > 0.0) {
             return Err(bad("the unit clock does not advance".into()));
         }
@@ -157,7 +161,10 @@ impl Experiment {
                 }
             };
             if !uk.is_finite() {
-                return Err(bad(format!("command {} is not finite", s.last_command_sequence)));
+                return Err(bad(format!(
+                    "command {} is not finite",
+                    s.last_command_sequence
+                )));
             }
             u.push(uk);
         }

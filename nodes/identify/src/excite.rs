@@ -1,7 +1,7 @@
 //! Excitation signals for identification: a windowed multisine of the cart position.
 //!
-//! `y(t) = w(t) Σ_k A_k sin(ω_k t + φ_k)` on `[0, T]`, 0 outside, with a sin² ramp window w of
-//! length `ramp_s` at both ends (so y, ẏ and ÿ start and end at 0: the cart starts and stops at
+//! `y(t) = w(t) Σ_k A_k sin(ω_k t + φ_k)` on `[0, T]`, 0 outside, with a quintic-smoothstep ramp window w
+//! of length `ramp_s` at both ends (so y, ẏ and ÿ start and end at 0: the cart starts and stops at
 //! rest at the rail centre). Frequencies are log-spaced in `[f_min, f_max]`, the amplitudes give
 //! every component the same acceleration amplitude (A_k ∝ 1/ω_k²), Schroeder phases keep the
 //! crest factor low, and the whole signal is scaled to the largest amplitude that respects
@@ -81,7 +81,11 @@ impl Multisine {
         let k = s.components;
         let omega: Vec<f64> = (0..k)
             .map(|i| {
-                let r = if k == 1 { 0.0 } else { i as f64 / (k - 1) as f64 };
+                let r = if k == 1 {
+                    0.0
+                } else {
+                    i as f64 / (k - 1) as f64
+                };
                 std::f64::consts::TAU * s.f_min_hz * (s.f_max_hz / s.f_min_hz).powf(r)
             })
             .collect();
@@ -124,7 +128,7 @@ impl Multisine {
             return (0.0, 0.0, 0.0);
         }
         let r = self.spec.ramp_s;
-        // Window w = sin²(π τ / (2 r)) on the ramps, τ the distance to the nearer end.
+        // Window on the ramps, τ the distance to the nearer end.
         let (tau, sign) = if t < r {
             (t, 1.0)
         } else if t > tt - r {
@@ -132,14 +136,15 @@ impl Multisine {
         } else {
             (r, 0.0)
         };
-        let c = std::f64::consts::PI / (2.0 * r);
         let (w, wd, wdd) = if sign == 0.0 {
             (1.0, 0.0, 0.0)
         } else {
-            let s2 = (c * tau).sin().powi(2);
-            let d = c * (2.0 * c * tau).sin(); // dw/dτ
-            let dd = 2.0 * c * c * (2.0 * c * tau).cos();
-            (s2, sign * d, dd)
+            // Quintic smoothstep in x = τ/r: w, w', w'' are 0 at x = 0 and (1, 0, 0) at x = 1.
+            let x = tau / r;
+            let w = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
+            let d = 30.0 * x * x * (1.0 - x) * (1.0 - x) / r;
+            let dd = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (r * r);
+            (w, sign * d, dd)
         };
         let (mut s, mut sd, mut sdd) = (0.0, 0.0, 0.0);
         for ((a, om), ph) in self.amp.iter().zip(&self.omega).zip(&self.phase) {
@@ -196,7 +201,7 @@ mod tests {
         for v in [y0, v0, y1, v1] {
             assert!(v.abs() < 1e-12, "{v}");
         }
-        assert!(a0.abs() < 1e-9 && a1.abs() < 1e-9 * 1e3, "{a0} {a1}");
+        assert!(a0.abs() < 1e-9 && a1.abs() < 1e-9, "{a0} {a1}");
         let (mut y, mut v) = (0.0, 0.0);
         let dt = 1e-3;
         let mut worst: f64 = 0.0;

@@ -31,8 +31,10 @@
 //! standard error of a log parameter is its relative standard error; the 95 % interval is
 //! `p·exp(±1.96 se)`. The same per experiment (its own rows only) says which experiment
 //! identifies which parameter. A parameter whose relative standard error exceeds
-//! [`FitOptions::max_rel_se`] is **not identified**: it is fixed at the start value and the
-//! others are refitted; if none is identified, [`IdentError::TooLittleExcitation`].
+//! [`FitOptions::max_rel_se`] is **not identified**: the least determined one (and every one
+//! without any information) is fixed at the start value and the others are refitted, until the
+//! rest are identified; if none is, [`IdentError::TooLittleExcitation`]. The estimates of the
+//! others are then conditional on the fixed values ([`FitReport::fixed`]).
 
 use nalgebra::{DMatrix, DVector};
 use pendulum_model::{Scalar, MAX_LINKS};
@@ -52,7 +54,8 @@ pub struct FitOptions {
     pub max_iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction (default 1e-9).
     pub tolerance: f64,
-    /// A parameter with a larger relative standard error is not identified (default 0.1).
+    /// A parameter with a larger relative standard error is not identified (default 0.01: its
+    /// 95 % interval is then within about ±2 %).
     pub max_rel_se: f64,
     /// Encoder noise assumed on top of quantisation, std \[counts\] (default 0): weights only.
     pub noise_counts: f64,
@@ -68,7 +71,7 @@ impl Default for FitOptions {
             segment_s: 0.25,
             max_iterations: 60,
             tolerance: 1e-9,
-            max_rel_se: 0.1,
+            max_rel_se: 0.01,
             noise_counts: 0.0,
             continuity_weight: 100.0,
             min_motion_counts: 20.0,
@@ -152,6 +155,11 @@ pub struct FitReport {
     pub sigma_factor: f64,
     /// Largest continuity defect at the optimum in units of its σ (should be ≪ 1).
     pub max_defect: f64,
+    /// Parameters that were not identified and are fixed at their start values. The
+    /// estimates and standard errors of the others are conditional on those values: if a
+    /// fixed value is wrong, they absorb part of its effect (a bias the standard errors do not
+    /// show).
+    pub fixed: Vec<String>,
 }
 
 /// Segments of one experiment: start sample indices; segment j spans `[starts[j], ends[j]]`.
@@ -207,6 +215,10 @@ impl Problem<'_> {
     /// Rows of experiment e (data then continuity), with Jacobians when `jac`.
     /// Returns (rows, data SSR per link, data count, max defect/σ).
     fn rows(&self, z: &[f64], e: usize, jac: bool) -> Result<(Vec<Row>, Vec<f64>, usize, f64), ()> {
+        if !jac {
+            // Values only: the 1-seed dual carries (almost) no derivative work.
+            return self.rows_d::<1>(z, e, false);
+        }
         match self.n {
             1 => self.rows_d::<4>(z, e, jac),
             2 => self.rows_d::<10>(z, e, jac),
@@ -377,7 +389,13 @@ impl Problem<'_> {
             let (rows, _, _, _) = self.rows(z, e, true)?;
             let off = self.offsets[e];
             let ns = self.layouts[e].starts.len() * 2 * self.n;
-            let loc = |c: usize| if c >= self.n_state_vars { ns + c - self.n_state_vars } else { c - off };
+            let loc = |c: usize| {
+                if c >= self.n_state_vars {
+                    ns + c - self.n_state_vars
+                } else {
+                    c - off
+                }
+            };
             let mut he = DMatrix::zeros(ns + np, ns + np);
             for (r, cols) in &rows {
                 for &(a, va) in cols {
@@ -463,7 +481,13 @@ pub fn identify(
                 why: format!("{} links recorded, the start rig has {n}", ex.n_links()),
             });
         }
-        if ex.theta.iter().flatten().chain(&ex.u).any(|v| !v.is_finite()) {
+        if ex
+            .theta
+            .iter()
+            .flatten()
+            .chain(&ex.u)
+            .any(|v| !v.is_finite())
+        {
             return Err(IdentError::BadData {
                 experiment: ex.name.clone(),
                 why: "non-finite angle or input".into(),
@@ -475,7 +499,11 @@ pub fn identify(
                 "{}: the links hardly move (ranges {} counts, fewer than {}): nothing in it \
                  depends on the parameters",
                 ex.name,
-                motion.iter().map(|m| format!("{m:.0}")).collect::<Vec<_>>().join(", "),
+                motion
+                    .iter()
+                    .map(|m| format!("{m:.0}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 opts.min_motion_counts
             )));
         }
@@ -487,7 +515,10 @@ pub fn identify(
         .map(|q| q * (1.0 / 12.0 + opts.noise_counts.powi(2)).sqrt())
         .collect();
     let seg = ((opts.segment_s / dt).round() as usize).max(2);
-    let layouts: Vec<Layout> = experiments.iter().map(|e| Layout::new(e.len(), seg)).collect();
+    let layouts: Vec<Layout> = experiments
+        .iter()
+        .map(|e| Layout::new(e.len(), seg))
+        .collect();
     let mut offsets = Vec::new();
     let mut nsv = 0;
     for l in &layouts {
@@ -580,7 +611,17 @@ pub fn identify(
             )));
         }
         if !bad.is_empty() {
-            // Fix the unidentified ones at the start value and refit the others.
+            // Fix the least determined one (and every one with no information at all) at the
+            // start value and refit the others: fixing one can make another identifiable.
+            let worst = bad
+                .iter()
+                .copied()
+                .max_by(|&a, &b| se[a].total_cmp(&se[b]))
+                .unwrap_or(bad[0]);
+            let bad: Vec<usize> = bad
+                .into_iter()
+                .filter(|&j| j == worst || !se[j].is_finite())
+                .collect();
             for &j in &bad {
                 let k = free[j];
                 z_all[k] = z_start[k];
@@ -677,6 +718,7 @@ pub fn identify(
             converged,
             sigma_factor: s2.sqrt(),
             max_defect: max_def,
+            fixed: dropped.iter().map(|d| base.param_info(d.0).0).collect(),
         });
     }
 }

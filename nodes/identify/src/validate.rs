@@ -54,7 +54,14 @@ pub fn validate(
             why: format!("{} links recorded, the rig has {n}", ex.n_links()),
         });
     }
-    if ex.len() < 10 || ex.theta.iter().flatten().chain(&ex.u).any(|v| !v.is_finite()) {
+    if ex.len() < 10
+        || ex
+            .theta
+            .iter()
+            .flatten()
+            .chain(&ex.u)
+            .any(|v| !v.is_finite())
+    {
         return Err(IdentError::BadData {
             experiment: ex.name.clone(),
             why: "fewer than 10 samples or non-finite data".into(),
@@ -125,7 +132,9 @@ pub fn validate(
             failed_at = Some(k);
         }
     }
-    let meas: Vec<Vec<f64>> = (0..n).map(|i| ex.theta.iter().map(|r| r[i]).collect()).collect();
+    let meas: Vec<Vec<f64>> = (0..n)
+        .map(|i| ex.theta.iter().map(|r| r[i]).collect())
+        .collect();
     let mut parted = None;
     'outer: for k in 0..ex.len() {
         for i in 0..n {

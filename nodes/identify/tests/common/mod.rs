@@ -110,3 +110,36 @@ pub fn off_by(rig: &Rig, f: f64) -> Rig {
     }
     r
 }
+
+/// Writes `samples` (and `commands` when given) to a new MCAP file under the temp directory,
+/// on the topics of namespace `cart_pendulum`, and returns its path.
+pub fn write_bag(
+    name: &str,
+    samples: &[RcpSample],
+    commands: Option<&[RcpCommand]>,
+) -> std::path::PathBuf {
+    use pendulum_recorder::BagWriter;
+    let path = std::env::temp_dir().join(format!(
+        "pendulum-identify-{}-{name}.mcap",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_file(&path);
+    let mut w = BagWriter::create(&path).unwrap();
+    let cs = w
+        .add_topic::<RcpSample>("/cart_pendulum/rcp/sample", "")
+        .unwrap();
+    let cc = commands.map(|_| {
+        w.add_topic::<RcpCommand>("/cart_pendulum/rcp/command", "")
+            .unwrap()
+    });
+    for (k, s) in samples.iter().enumerate() {
+        let t = 1_000_000 * k as u64 + 1;
+        w.write_message(cs, s.sequence, t, t, s).unwrap();
+        if let (Some(cc), Some(c)) = (cc, commands) {
+            w.write_message(cc, c[k].sequence, t + 500, t + 500, &c[k])
+                .unwrap();
+        }
+    }
+    w.finish().unwrap();
+    path
+}
