@@ -18,6 +18,7 @@ use std::process::ExitCode;
 
 mod bag;
 mod compare;
+mod identify;
 mod linearize;
 mod plan;
 mod scenario;
@@ -78,6 +79,8 @@ const COMMANDS: &[Command] = &[
     ("transitions", transitions::USAGE, transitions::run),
     ("sweep", sweep::USAGE, sweep::run),
     ("compare", compare::USAGE, compare::run),
+    ("identify", identify::USAGE, identify::run),
+    ("validate", identify::VALIDATE_USAGE, identify::run_validate),
 ];
 
 fn usage() -> String {

@@ -324,3 +324,27 @@ fn bags_round_trip_and_a_missing_topic_is_named() {
     let _ = std::fs::remove_file(full);
     let _ = std::fs::remove_file(only);
 }
+
+/// The shipped demo start rigs are the `off_by(…, 0.2)` of the shipped rigs (same rule as the
+/// tests), to 6 significant digits.
+#[test]
+fn shipped_off20_rigs_follow_the_rule() {
+    for (truth, off) in [
+        (builtin::DOUBLE, include_str!("../rigs/double-off20.yaml")),
+        (builtin::TRIPLE_TABLE2, include_str!("../rigs/triple-off20.yaml")),
+    ] {
+        let want = common::off_by(&Rig::from_yaml_str(truth).unwrap(), 0.2);
+        let got = Rig::from_yaml_str(off).unwrap();
+        for (a, b) in got.links.iter().zip(&want.links) {
+            for (x, y) in [
+                (a.length, b.length),
+                (a.mass, b.mass),
+                (a.com, b.com),
+                (a.inertia, b.inertia),
+                (a.friction, b.friction),
+            ] {
+                assert!((x / y - 1.0).abs() < 1e-5, "{x} vs {y}");
+            }
+        }
+    }
+}

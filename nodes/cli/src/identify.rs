@@ -1,0 +1,427 @@
+//! `pendulum identify` and `pendulum validate`: the rig's model parameters from recorded runs
+//! (library `pendulum_identify`), and the open-loop check of a model on a held-out run.
+
+use std::path::Path;
+
+use anyhow::{bail, Context as _};
+use pendulum_identify::{
+    bag_namespace, identify, validate, Combos, Experiment, FitOptions, FitReport,
+    ValidationReport,
+};
+use pendulum_model::Rig;
+use pendulum_msgs::io::ChannelMap;
+use pendulum_plot::{Figure, Panel, Series, Style};
+use pendulum_recorder::read_bag;
+use pendulum_ros::args::Args;
+
+use crate::CliError;
+
+/// Usage of `identify`.
+pub const USAGE: &str = "\
+  pendulum identify BAG... --rig START.yaml --out RIG.yaml [--channels FILE] [--ns NS]
+                    [--segment S] [--max-rel-se F] [--noise COUNTS] [--max-iterations N]
+                    [--json REPORT.json] [--name NAME]
+      fit the model's identifiable combinations (a_ii, b_i, joint frictions c_i, pivot
+      distances L_i; b_1 fixes the scale) to the encoder angles of the recordings, with the
+      recorded cart acceleration as the input: multiple shooting (segments of S s, default
+      0.25) + Levenberg-Marquardt, exact Jacobians. Prints each parameter with its relative
+      standard error, 95 % interval and the experiments that identify it; a parameter whose
+      relative standard error exceeds F (default 0.01) is not identified and stays at the start
+      value. Writes RIG.yaml (start rig's masses kept, see pendulum_identify::combos) only if
+      it is physical. --noise: encoder noise assumed besides quantisation (weights only).";
+
+/// Usage of `validate`.
+pub const VALIDATE_USAGE: &str = "\
+  pendulum validate BAG --rig RIG.yaml [--baseline RIG0.yaml] [--plot OUT.png]
+                    [--threshold-deg D] [--init-window S] [--ns NS] [--channels FILE]
+                    [--json OUT.json]
+      replay the recorded cart acceleration open loop on the rig's model from the recorded
+      start (initial rates fitted over the first S s, default 0.2) and report when simulated
+      and recorded angles part by more than D deg (default 5) and the RMS over the first 2 s;
+      --baseline compares a second rig (e.g. the start of the identification); --plot draws
+      recorded and simulated angles and the error";
+
+fn load_experiment(
+    path: &str,
+    ns: Option<&str>,
+    channels: Option<&str>,
+    rig: &Rig,
+) -> anyhow::Result<Experiment> {
+    let bag = read_bag(Path::new(path)).with_context(|| format!("cannot read {path}"))?;
+    if !bag.is_complete() {
+        eprintln!(
+            "pendulum: warning: {path} is not a finished recording ({}); using what is readable",
+            bag.end.reason
+        );
+    }
+    let ns = match ns {
+        Some(n) => n.to_string(),
+        None => bag_namespace(&bag)?,
+    };
+    let n = rig.links.len();
+    let map = ChannelMap::load_or_default(channels, n)?;
+    let name = Path::new(path)
+        .file_stem()
+        .map_or_else(|| path.to_string(), |s| s.to_string_lossy().into_owned());
+    Ok(Experiment::from_bag(
+        &name,
+        &bag,
+        &ns,
+        &map,
+        &rig.sensors.link_counts_per_rev,
+    )?)
+}
+
+/// Runs `pendulum identify <args>`.
+pub fn run(args: &[String]) -> Result<(), CliError> {
+    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
+    let rig_path: String = a.required("rig")?;
+    let out: String = a.required("out")?;
+    let ns = a.opt("ns");
+    let channels = a.opt("channels");
+    let json = a.opt("json");
+    let d = FitOptions::default();
+    let opts = FitOptions {
+        segment_s: a.get("segment", d.segment_s)?,
+        max_rel_se: a.get("max-rel-se", d.max_rel_se)?,
+        noise_counts: a.get("noise", d.noise_counts)?,
+        max_iterations: a.get("max-iterations", d.max_iterations)?,
+        ..d
+    };
+    let bags = a.positional();
+    let name_default = Path::new(&out)
+        .file_stem()
+        .map_or_else(|| "identified".to_string(), |s| s.to_string_lossy().into_owned());
+    let name: String = a.get("name", name_default)?;
+    a.finish()?;
+    if bags.is_empty() {
+        return Err(CliError::usage("identify: no recordings given", USAGE));
+    }
+    Ok(identify_cmd(
+        &rig_path,
+        &out,
+        &bags,
+        ns.as_deref(),
+        channels.as_deref(),
+        json,
+        &name,
+        &opts,
+    )?)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn identify_cmd(
+    rig_path: &str,
+    out: &str,
+    bags: &[String],
+    ns: Option<&str>,
+    channels: Option<&str>,
+    json: Option<String>,
+    name: &str,
+    opts: &FitOptions,
+) -> anyhow::Result<()> {
+    let start = Rig::load(rig_path)?;
+    let mut exps = Vec::new();
+    for b in bags {
+        let e = load_experiment(b, ns, channels, &start)?;
+        eprintln!(
+            "pendulum identify: {}: {} samples ({:.2} s), links moved by {} counts",
+            e.name,
+            e.len(),
+            e.duration(),
+            e.motion_counts()
+                .iter()
+                .map(|m| format!("{m:.0}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        exps.push(e);
+    }
+    let sc = Combos::from_rig(&start)?;
+    let t0 = std::time::Instant::now();
+    let rep = identify(&exps, &sc, opts, &mut |p| {
+        eprintln!(
+            "pendulum identify: pass {} iteration {:2}: cost {:.6e}, rms {:.3} counts, \
+             continuity defect {:.2e}, lambda {:.1e}",
+            p.pass, p.iteration, p.cost, p.rms_counts, p.max_defect, p.lambda
+        )
+    })?;
+    eprintln!(
+        "pendulum identify: {} iterations in {:.1} s{}",
+        rep.iterations,
+        t0.elapsed().as_secs_f64(),
+        if rep.converged {
+            ""
+        } else {
+            " (iteration limit reached before convergence)"
+        }
+    );
+    print_report(&rep);
+    let rig = rep
+        .combos
+        .to_rig(&start, name)
+        .context("no rig file written")?;
+    let text = rig_yaml(&rig, &rep, rig_path, bags);
+    // The planner and controllers read it with the same parser: check before writing.
+    Rig::from_yaml_str(&text).context("internal: the written rig does not parse back")?;
+    std::fs::write(out, text).with_context(|| format!("cannot write {out}"))?;
+    println!("rig written: {out}");
+    if let Some(j) = json {
+        std::fs::write(&j, serde_json::to_string_pretty(&rep).context("json")?)
+            .with_context(|| format!("cannot write {j}"))?;
+        println!("report written: {j}");
+    }
+    Ok(())
+}
+
+fn print_report(rep: &FitReport) {
+    println!(
+        "fit: variance factor s = {:.3} (1: residuals as large as the assumed encoder noise), \
+         largest continuity defect {:.2e} sigma",
+        rep.sigma_factor, rep.max_defect
+    );
+    for e in &rep.experiments {
+        println!(
+            "  {}: {} samples, {} segments, rms residual {} counts",
+            e.name,
+            e.samples,
+            e.segments,
+            e.rms_counts
+                .iter()
+                .map(|r| format!("{r:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    println!(
+        "{:<5} {:>13} {:>13} {:>10} {:>27}  identified by",
+        "param", "start", "identified", "rel. s.e.", "95 % interval"
+    );
+    for p in &rep.params {
+        if p.identified {
+            println!(
+                "{:<5} {:>13.6e} {:>13.6e} {:>9.4}% [{:.6e}, {:.6e}]  {}",
+                p.name,
+                p.start,
+                p.value,
+                100.0 * p.rel_std_error,
+                p.ci95.0,
+                p.ci95.1,
+                p.identified_by.join(", ")
+            );
+        } else {
+            println!(
+                "{:<5} {:>13.6e} {:>13}  NOT IDENTIFIED: {}",
+                p.name,
+                p.start,
+                "-",
+                p.why_not.as_deref().unwrap_or("")
+            );
+        }
+    }
+    if !rep.fixed.is_empty() {
+        println!(
+            "note: {} fixed at the start value; the other estimates are conditional on it",
+            rep.fixed.join(", ")
+        );
+    }
+    println!("scale-free combinations (what the data determine):");
+    for ((n, s, u), (_, v, _)) in rep.start.scale_free().iter().zip(rep.combos.scale_free()) {
+        println!(
+            "  {n:<8} {s:>13.6e} -> {v:>13.6e} {u:<4} ({:+.2} %)",
+            100.0 * (v / s - 1.0)
+        );
+    }
+}
+
+fn rig_yaml(rig: &Rig, rep: &FitReport, start: &str, bags: &[String]) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "# Identified by `pendulum identify` from {} recording(s): {}\n\
+         # start rig: {start}. Convention: the start rig's masses and top-link length are kept\n\
+         # (not identifiable with the cart acceleration as the input); centres of mass,\n\
+         # inertias and frictions carry the identified combinations.\n",
+        bags.len(),
+        bags.join(", ")
+    ));
+    for p in &rep.params {
+        s.push_str(&match p.identified {
+            true => format!(
+                "#   {} = {:.6e} (rel. s.e. {:.3} %)\n",
+                p.name,
+                p.value,
+                100.0 * p.rel_std_error
+            ),
+            false => format!("#   {} not identified: kept at the start value\n", p.name),
+        });
+    }
+    s.push_str(&format!("name: {}\ngravity: {}\nlinks:\n", rig.name, rig.gravity));
+    for l in &rig.links {
+        s.push_str(&format!(
+            "  - {{ length: {:e}, mass: {:e}, com: {:e}, inertia: {:e}, friction: {:e} }}\n",
+            l.length, l.mass, l.com, l.inertia, l.friction
+        ));
+    }
+    s.push_str(&format!(
+        "limits: {{ position: {}, velocity: {}, acceleration: {} }}\nsensors:\n  \
+         cart_counts_per_metre: {}\n  link_counts_per_rev: [{}]\n",
+        rig.limits.position,
+        rig.limits.velocity,
+        rig.limits.acceleration,
+        rig.sensors.cart_counts_per_metre,
+        rig.sensors
+            .link_counts_per_rev
+            .iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    s
+}
+
+/// Runs `pendulum validate <args>`.
+pub fn run_validate(args: &[String]) -> Result<(), CliError> {
+    let mut a = Args::parse(args.iter().cloned(), &[], VALIDATE_USAGE)?;
+    let rig_path: String = a.required("rig")?;
+    let baseline = a.opt("baseline");
+    let plot = a.opt("plot");
+    let json = a.opt("json");
+    let ns = a.opt("ns");
+    let channels = a.opt("channels");
+    let thr_deg: f64 = a.get("threshold-deg", 5.0)?;
+    let init: f64 = a.get("init-window", 0.2)?;
+    let pos = a.positional();
+    a.finish()?;
+    if pos.len() != 1 {
+        return Err(CliError::usage(
+            format!("validate: expected 1 recording, got {}", pos.len()),
+            VALIDATE_USAGE,
+        ));
+    }
+    Ok(validate_cmd(
+        &rig_path,
+        baseline,
+        plot,
+        json,
+        &pos[0],
+        ns.as_deref(),
+        channels.as_deref(),
+        thr_deg,
+        init,
+    )?)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn validate_cmd(
+    rig_path: &str,
+    baseline: Option<String>,
+    plot: Option<String>,
+    json: Option<String>,
+    bag: &str,
+    ns: Option<&str>,
+    channels: Option<&str>,
+    thr_deg: f64,
+    init: f64,
+) -> anyhow::Result<()> {
+    let rig = Rig::load(rig_path)?;
+    let ex = load_experiment(bag, ns, channels, &rig)?;
+    let mut reports: Vec<(String, ValidationReport)> = Vec::new();
+    let mut rigs = vec![(rig_path.to_string(), rig)];
+    if let Some(b) = &baseline {
+        let r = Rig::load(b)?;
+        if r.links.len() != rigs[0].1.links.len() {
+            bail!("{b}: {} links, {rig_path} has {}", r.links.len(), rigs[0].1.links.len());
+        }
+        rigs.push((b.clone(), r));
+    }
+    for (p, r) in &rigs {
+        let v = validate(&ex, &Combos::from_rig(r)?, thr_deg.to_radians(), init, 2.0)?;
+        println!(
+            "{p}: on {} ({:.2} s): {}; rms over the first {} s: {} deg",
+            ex.name,
+            ex.duration(),
+            match (v.parted_at_s, v.parted_link) {
+                (Some(t), Some(i)) => format!(
+                    "simulated and recorded theta{} part by {thr_deg} deg at t = {t:.3} s",
+                    i + 1
+                ),
+                _ => format!("simulated and recorded angles stay within {thr_deg} deg throughout"),
+            },
+            v.rms_window_s,
+            v.rms_rad
+                .iter()
+                .map(|r| format!("{:.3}", r.to_degrees()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        reports.push((p.clone(), v));
+    }
+    if let Some(out) = plot {
+        validation_figure(&reports, thr_deg)
+            .save_png(Path::new(&out))
+            .with_context(|| format!("cannot write {out}"))?;
+        println!("plot written: {out}");
+    }
+    if let Some(j) = json {
+        let v: Vec<serde_json::Value> = reports
+            .iter()
+            .map(|(p, r)| {
+                serde_json::json!({
+                    "rig": p, "experiment": r.name, "threshold_rad": r.threshold_rad,
+                    "parted_at_s": r.parted_at_s, "parted_link": r.parted_link,
+                    "rms_rad": r.rms_rad, "rms_window_s": r.rms_window_s, "x0": r.x0,
+                })
+            })
+            .collect();
+        std::fs::write(&j, serde_json::to_string_pretty(&v).context("json")?)
+            .with_context(|| format!("cannot write {j}"))?;
+    }
+    Ok(())
+}
+
+fn validation_figure(reports: &[(String, ValidationReport)], thr_deg: f64) -> Figure {
+    let first = &reports[0].1;
+    let n = first.theta_meas.len();
+    let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<_>>();
+    let mut fig = Figure::new(
+        format!("validation: {} (open-loop replay of the recorded input)", first.name),
+        1200,
+        300 * (n as u32 + 1),
+    )
+    .with_x_label("t [s]");
+    for i in 0..n {
+        let mut p = Panel::new(format!("theta{}", i + 1), "deg").with_series(Series::new(
+            "recorded",
+            first.t.clone(),
+            deg(&first.theta_meas[i]),
+            Style::palette(0),
+        ));
+        for (k, (name, r)) in reports.iter().enumerate() {
+            p = p.with_series(Series::new(
+                format!("simulated: {name}"),
+                r.t.clone(),
+                deg(&r.theta_sim[i]),
+                Style::palette(k + 1).into_dashed(),
+            ));
+        }
+        fig = fig.with_panel(p);
+    }
+    let mut p = Panel::new("largest |simulated - recorded|", "deg");
+    for (k, (name, r)) in reports.iter().enumerate() {
+        let err: Vec<f64> = (0..r.t.len())
+            .map(|j| {
+                (0..n)
+                    .map(|i| (r.theta_sim[i][j] - r.theta_meas[i][j]).abs().to_degrees())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        p = p.with_series(Series::new(name.clone(), r.t.clone(), err, Style::palette(k + 1)));
+    }
+    p = p.with_series(Series::new(
+        format!("threshold {thr_deg} deg"),
+        vec![first.t[0], *first.t.last().unwrap_or(&0.0)],
+        vec![thr_deg, thr_deg],
+        Style::palette(0).into_dashed(),
+    ));
+    fig.with_panel(p)
+}
