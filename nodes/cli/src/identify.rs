@@ -5,8 +5,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context as _};
 use pendulum_identify::{
-    bag_namespace, identify, validate, Combos, Experiment, FitOptions, FitReport,
-    ValidationReport,
+    bag_namespace, identify, validate, Combos, Experiment, FitOptions, FitReport, ValidationReport,
 };
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
@@ -20,7 +19,7 @@ use crate::CliError;
 pub const USAGE: &str = "\
   pendulum identify BAG... --rig START.yaml --out RIG.yaml [--channels FILE] [--ns NS]
                     [--segment S] [--max-rel-se F] [--noise COUNTS] [--max-iterations N]
-                    [--json REPORT.json] [--name NAME]
+                    [--json REPORT.json] [--name NAME] [--truth RIG0.yaml]
       fit the model's identifiable combinations (a_ii, b_i, joint frictions c_i, pivot
       distances L_i; b_1 fixes the scale) to the encoder angles of the recordings, with the
       recorded cart acceleration as the input: multiple shooting (segments of S s, default
@@ -28,7 +27,8 @@ pub const USAGE: &str = "\
       standard error, 95 % interval and the experiments that identify it; a parameter whose
       relative standard error exceeds F (default 0.01) is not identified and stays at the start
       value. Writes RIG.yaml (start rig's masses kept, see pendulum_identify::combos) only if
-      it is physical. --noise: encoder noise assumed besides quantisation (weights only).";
+      it is physical. --noise: encoder noise assumed besides quantisation (weights only).
+      --truth (simulated recordings): also print each combination's error against that rig";
 
 /// Usage of `validate`.
 pub const VALIDATE_USAGE: &str = "\
@@ -39,7 +39,12 @@ pub const VALIDATE_USAGE: &str = "\
       start (initial rates fitted over the first S s, default 0.2) and report when simulated
       and recorded angles part by more than D deg (default 5) and the RMS over the first 2 s;
       --baseline compares a second rig (e.g. the start of the identification); --plot draws
-      recorded and simulated angles and the error";
+      recorded and simulated angles and the error
+  pendulum validate --rig RIG.yaml --plan PLAN.json --plant PLANT.yaml [--noise COUNTS]
+      lockstep swing-ups of PLAN (made by `pendulum plan` for RIG) with the estimator and
+      controller designed on RIG, on a simulated plant PLANT (e.g. the true rig of a simulated
+      identification): the 2-DOF run (success = balanced within 2 deg for 10 s after T) and the
+      feedforward-only run (paper 1's measure: how long it follows the plan, to 10 deg)";
 
 fn load_experiment(
     path: &str,
@@ -80,6 +85,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let ns = a.opt("ns");
     let channels = a.opt("channels");
     let json = a.opt("json");
+    let truth = a.opt("truth");
     let d = FitOptions::default();
     let opts = FitOptions {
         segment_s: a.get("segment", d.segment_s)?,
@@ -89,9 +95,10 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         ..d
     };
     let bags = a.positional();
-    let name_default = Path::new(&out)
-        .file_stem()
-        .map_or_else(|| "identified".to_string(), |s| s.to_string_lossy().into_owned());
+    let name_default = Path::new(&out).file_stem().map_or_else(
+        || "identified".to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    );
     let name: String = a.get("name", name_default)?;
     a.finish()?;
     if bags.is_empty() {
@@ -104,6 +111,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         ns.as_deref(),
         channels.as_deref(),
         json,
+        truth.as_deref(),
         &name,
         &opts,
     )?)
@@ -117,9 +125,11 @@ fn identify_cmd(
     ns: Option<&str>,
     channels: Option<&str>,
     json: Option<String>,
+    truth: Option<&str>,
     name: &str,
     opts: &FitOptions,
 ) -> anyhow::Result<()> {
+    let truth = truth.map(Rig::load).transpose()?;
     let start = Rig::load(rig_path)?;
     let mut exps = Vec::new();
     for b in bags {
@@ -157,6 +167,33 @@ fn identify_cmd(
         }
     );
     print_report(&rep);
+    if let Some(t) = &truth {
+        println!(
+            "against the true rig {} (what is identified is compared):",
+            t.name
+        );
+        let unidentified: Vec<&str> = rep
+            .params
+            .iter()
+            .filter(|p| !p.identified)
+            .map(|p| p.name.as_str())
+            .collect();
+        for ((n, v, u), (_, w, _)) in rep
+            .combos
+            .scale_free()
+            .iter()
+            .zip(Combos::from_rig(t)?.scale_free())
+        {
+            let fixed = unidentified
+                .iter()
+                .any(|p| n.starts_with(&format!("{p}/")) || n == p);
+            println!(
+                "  {n:<8} {v:>13.6e} true {w:>13.6e} {u:<4} error {:+.4} %{}",
+                100.0 * (v / w - 1.0),
+                if fixed { "  (not identified)" } else { "" }
+            );
+        }
+    }
     let rig = rep
         .combos
         .to_rig(&start, name)
@@ -255,7 +292,10 @@ fn rig_yaml(rig: &Rig, rep: &FitReport, start: &str, bags: &[String]) -> String 
             false => format!("#   {} not identified: kept at the start value\n", p.name),
         });
     }
-    s.push_str(&format!("name: {}\ngravity: {}\nlinks:\n", rig.name, rig.gravity));
+    s.push_str(&format!(
+        "name: {}\ngravity: {}\nlinks:\n",
+        rig.name, rig.gravity
+    ));
     for l in &rig.links {
         s.push_str(&format!(
             "  - {{ length: {:e}, mass: {:e}, com: {:e}, inertia: {:e}, friction: {:e} }}\n",
@@ -290,8 +330,23 @@ pub fn run_validate(args: &[String]) -> Result<(), CliError> {
     let channels = a.opt("channels");
     let thr_deg: f64 = a.get("threshold-deg", 5.0)?;
     let init: f64 = a.get("init-window", 0.2)?;
+    let plan = a.opt("plan");
+    let plant = a.opt("plant");
+    let noise: f64 = a.get("noise", 0.5)?;
     let pos = a.positional();
     a.finish()?;
+    match (plan, plant) {
+        (Some(plan), Some(plant)) if pos.is_empty() => {
+            return Ok(swingup_check(&rig_path, &plan, &plant, noise)?);
+        }
+        (None, None) => {}
+        _ => {
+            return Err(CliError::usage(
+                "validate: --plan and --plant go together, without a recording",
+                VALIDATE_USAGE,
+            ))
+        }
+    }
     if pos.len() != 1 {
         return Err(CliError::usage(
             format!("validate: expected 1 recording, got {}", pos.len()),
@@ -326,11 +381,20 @@ fn validate_cmd(
     let rig = Rig::load(rig_path)?;
     let ex = load_experiment(bag, ns, channels, &rig)?;
     let mut reports: Vec<(String, ValidationReport)> = Vec::new();
+    let stem = |p: &str| {
+        Path::new(p)
+            .file_stem()
+            .map_or_else(|| p.to_string(), |s| s.to_string_lossy().into_owned())
+    };
     let mut rigs = vec![(rig_path.to_string(), rig)];
     if let Some(b) = &baseline {
         let r = Rig::load(b)?;
         if r.links.len() != rigs[0].1.links.len() {
-            bail!("{b}: {} links, {rig_path} has {}", r.links.len(), rigs[0].1.links.len());
+            bail!(
+                "{b}: {} links, {rig_path} has {}",
+                r.links.len(),
+                rigs[0].1.links.len()
+            );
         }
         rigs.push((b.clone(), r));
     }
@@ -357,7 +421,9 @@ fn validate_cmd(
         reports.push((p.clone(), v));
     }
     if let Some(out) = plot {
-        validation_figure(&reports, thr_deg)
+        let labelled: Vec<(String, ValidationReport)> =
+            reports.iter().map(|(p, r)| (stem(p), r.clone())).collect();
+        validation_figure(&labelled, thr_deg)
             .save_png(Path::new(&out))
             .with_context(|| format!("cannot write {out}"))?;
         println!("plot written: {out}");
@@ -384,7 +450,10 @@ fn validation_figure(reports: &[(String, ValidationReport)], thr_deg: f64) -> Fi
     let n = first.theta_meas.len();
     let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<_>>();
     let mut fig = Figure::new(
-        format!("validation: {} (open-loop replay of the recorded input)", first.name),
+        format!(
+            "validation: {} (open-loop replay of the recorded input)",
+            first.name
+        ),
         1200,
         300 * (n as u32 + 1),
     )
@@ -415,7 +484,12 @@ fn validation_figure(reports: &[(String, ValidationReport)], thr_deg: f64) -> Fi
                     .fold(0.0, f64::max)
             })
             .collect();
-        p = p.with_series(Series::new(name.clone(), r.t.clone(), err, Style::palette(k + 1)));
+        p = p.with_series(Series::new(
+            name.clone(),
+            r.t.clone(),
+            err,
+            Style::palette(k + 1),
+        ));
     }
     p = p.with_series(Series::new(
         format!("threshold {thr_deg} deg"),
@@ -424,4 +498,72 @@ fn validation_figure(reports: &[(String, ValidationReport)], thr_deg: f64) -> Fi
         Style::palette(0).into_dashed(),
     ));
     fig.with_panel(p)
+}
+
+/// Lockstep swing-ups of a plan made for `rig_path` on the plant `plant_path`: 2-DOF and
+/// feedforward only.
+fn swingup_check(
+    rig_path: &str,
+    plan_path: &str,
+    plant_path: &str,
+    noise: f64,
+) -> anyhow::Result<()> {
+    let rig_text =
+        std::fs::read_to_string(rig_path).with_context(|| format!("cannot read {rig_path}"))?;
+    let model = Rig::from_yaml_str(&rig_text).with_context(|| rig_path.to_string())?;
+    let plant = Rig::load(plant_path)?;
+    let (file, plan) = crate::sweep::load_plan(plan_path)?;
+    if file.rig_hash != pendulum_model::rig::text_hash(&rig_text) {
+        bail!(
+            "{plan_path} was made for rig {} (hash {}), not for {rig_path}",
+            file.rig_name,
+            file.rig_hash
+        );
+    }
+    if plant.links.len() != model.links.len() {
+        bail!(
+            "{plant_path} has {} links, {rig_path} {}",
+            plant.links.len(),
+            model.links.len()
+        );
+    }
+    for ff in [false, true] {
+        let r = crate::scenario::SwingupRun {
+            model: model.clone(),
+            plant: plant.clone(),
+            plan: plan.clone(),
+            feedforward_only: ff,
+            start_error: vec![0.0; model.links.len()],
+            noise_counts: noise,
+            seed: 1,
+            filter: pendulum_estimator::FilterKind::Ekf,
+            balance_s: 10.0,
+            tolerance_deg: 2.0,
+            rate_hz: 1000.0,
+        };
+        let o = crate::scenario::run(&r)?;
+        println!(
+            "{}: plan T = {:.3} s on plant {}: {} (final mode {}, {}); tracking max {} deg; \
+             10 deg off the plan at {}; after T max error {} deg",
+            if ff { "feedforward only" } else { "2-DOF" },
+            o.swingup_time_s,
+            plant.name,
+            if o.success { "SUCCESS" } else { "failed" },
+            o.final_mode,
+            o.reason,
+            o.tracking_max_deg
+                .iter()
+                .map(|v| format!("{v:.2}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            o.divergence_time_s
+                .map_or("never".to_string(), |t| format!("t = {t:.3} s")),
+            o.max_error_after_t_deg
+                .iter()
+                .map(|v| format!("{v:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(())
 }

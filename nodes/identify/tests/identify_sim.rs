@@ -331,7 +331,10 @@ fn bags_round_trip_and_a_missing_topic_is_named() {
 fn shipped_off20_rigs_follow_the_rule() {
     for (truth, off) in [
         (builtin::DOUBLE, include_str!("../rigs/double-off20.yaml")),
-        (builtin::TRIPLE_TABLE2, include_str!("../rigs/triple-off20.yaml")),
+        (
+            builtin::TRIPLE_TABLE2,
+            include_str!("../rigs/triple-off20.yaml"),
+        ),
     ] {
         let want = common::off_by(&Rig::from_yaml_str(truth).unwrap(), 0.2);
         let got = Rig::from_yaml_str(off).unwrap();

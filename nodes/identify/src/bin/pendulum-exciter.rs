@@ -77,7 +77,10 @@ fn run() -> anyhow::Result<()> {
         || spec.max_velocity_m_s > rig.limits.velocity
         || spec.max_accel_m_s2 > rig.limits.acceleration
     {
-        anyhow::bail!("the multisine bounds exceed the rig's limits {:?}", rig.limits);
+        anyhow::bail!(
+            "the multisine bounds exceed the rig's limits {:?}",
+            rig.limits
+        );
     }
     let ms = match signal.as_str() {
         "hold" => None,
