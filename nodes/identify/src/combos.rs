@@ -229,7 +229,7 @@ impl Combos {
             let qb = a + 2.0 * b * lm / m[i];
             let qc = -(lm * lm / m[i] + len[i] * lm);
             let disc = qb * qb - 4.0 * qa * qc;
-            if !(disc > 0.0) {
+            if disc.is_nan() || disc <= 0.0 {
                 worst = format!(
                     "link {}: a{}{} = {a:.4e} kg m^2 is too small for b{} = {b:.4e} kg m with mass {} kg",
                     i + 1,
@@ -249,7 +249,7 @@ impl Combos {
                 worst = format!("link {}", i + 1);
             }
         }
-        if !(lo < hi) {
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
             return Err(IdentError::NotPhysical(format!(
                 "no scale gives positive centres of mass and inertias with the start rig's masses \
                  ({worst}); the combinations are inconsistent with those masses"

@@ -119,7 +119,7 @@ impl Experiment {
         let t0 = samples[0].unit_time_us as f64;
         let dt_us =
             (samples[samples.len() - 1].unit_time_us as f64 - t0) / (samples.len() - 1) as f64;
-        if !(dt_us > 0.0) {
+        if dt_us.is_nan() || dt_us <= 0.0 {
             return Err(bad("the unit clock does not advance".into()));
         }
         for (k, s) in samples.iter().enumerate() {

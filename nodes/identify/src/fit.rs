@@ -204,6 +204,10 @@ struct Problem<'a> {
     w: f64,
 }
 
+/// Normal equations: H = JᵀJ (all variables), g = Jᵀr, and each experiment's own H over
+/// (its states, the parameters).
+type Normal = (DMatrix<f64>, DVector<f64>, Vec<DMatrix<f64>>);
+
 /// Sparse residual row: value and (column, derivative) pairs.
 type Row = (f64, Vec<(usize, f64)>);
 
@@ -379,7 +383,7 @@ impl Problem<'_> {
 
     /// Normal equations H = JᵀJ, g = Jᵀr over all experiments, plus each experiment's own
     /// H restricted to (its states, parameters).
-    fn normal(&self, z: &[f64]) -> Result<(DMatrix<f64>, DVector<f64>, Vec<DMatrix<f64>>), ()> {
+    fn normal(&self, z: &[f64]) -> Result<Normal, ()> {
         let nv = self.n_vars();
         let np = self.free.len();
         let mut h = DMatrix::zeros(nv, nv);
@@ -467,11 +471,13 @@ pub fn identify(
     if experiments.is_empty() {
         return Err(IdentError::Options("no experiments given".into()));
     }
-    if !(opts.segment_s > 0.0 && opts.segment_s.is_finite())
-        || !(opts.max_rel_se > 0.0)
-        || !(opts.continuity_weight > 0.0)
-        || !(opts.noise_counts >= 0.0 && opts.noise_counts.is_finite())
-    {
+    let positive = |v: f64| v > 0.0 && v.is_finite();
+    let ok = positive(opts.segment_s)
+        && positive(opts.max_rel_se)
+        && positive(opts.continuity_weight)
+        && opts.noise_counts >= 0.0
+        && opts.noise_counts.is_finite();
+    if !ok {
         return Err(IdentError::Options(format!("{opts:?}")));
     }
     for ex in experiments {
@@ -479,6 +485,24 @@ pub fn identify(
             return Err(IdentError::BadData {
                 experiment: ex.name.clone(),
                 why: format!("{} links recorded, the start rig has {n}", ex.n_links()),
+            });
+        }
+        if ex.len() < 10
+            || ex.u.len() != ex.len()
+            || ex.theta.iter().any(|r| r.len() != n)
+            || !(ex.dt > 0.0 && ex.dt.is_finite())
+            || ex.resolution != experiments[0].resolution
+        {
+            return Err(IdentError::BadData {
+                experiment: ex.name.clone(),
+                why: format!(
+                    "inconsistent experiment: {} samples (>= 10 needed), {} inputs, dt {} s, \
+                     encoder resolutions {:?} (all experiments must come from one rig)",
+                    ex.len(),
+                    ex.u.len(),
+                    ex.dt,
+                    ex.resolution
+                ),
             });
         }
         if ex
@@ -517,7 +541,7 @@ pub fn identify(
     let seg = ((opts.segment_s / dt).round() as usize).max(2);
     let layouts: Vec<Layout> = experiments
         .iter()
-        .map(|e| Layout::new(e.len(), seg))
+        .map(|e| Layout::new(e.len(), ((opts.segment_s / e.dt).round() as usize).max(2)))
         .collect();
     let mut offsets = Vec::new();
     let mut nsv = 0;
@@ -591,7 +615,9 @@ pub fn identify(
         let s2 = if dof > 0.0 { ssr / dof } else { f64::INFINITY };
         let se = param_rel_se(&h, np, s2);
         let se_by: Vec<Vec<f64>> = per.iter().map(|he| param_rel_se(he, np, s2)).collect();
-        let bad: Vec<usize> = (0..np).filter(|&j| !(se[j] <= opts.max_rel_se)).collect();
+        let bad: Vec<usize> = (0..np)
+            .filter(|&j| se[j].is_nan() || se[j] > opts.max_rel_se)
+            .collect();
         if bad.len() == np {
             let list: Vec<String> = free
                 .iter()

@@ -19,6 +19,9 @@
 //! Pure library: no I/O, clocks or threads; time is an argument; progress goes to a callback.
 
 #![warn(missing_docs)]
+// The numerical kernels (dual numbers, Cholesky, mass matrix, RK4) index several arrays with
+// the same link index; iterator forms of those loops read worse than the formulas.
+#![allow(clippy::needless_range_loop)]
 
 pub mod combos;
 pub mod data;

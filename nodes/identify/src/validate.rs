@@ -139,7 +139,7 @@ pub fn validate(
     'outer: for k in 0..ex.len() {
         for i in 0..n {
             let e = sim[i][k] - meas[i][k];
-            if !(e.abs() <= threshold_rad) {
+            if e.is_nan() || e.abs() > threshold_rad {
                 parted = Some((k, i));
                 break 'outer;
             }
