@@ -835,3 +835,79 @@ fn pct(v: f64) -> String {
         "infinite".into()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pendulum_model::{rig::builtin, Rig};
+
+    /// The dual-number Jacobian of every residual (through the RK4 steps) equals central
+    /// differences of the residual values (independent path: f64 evaluation only), to 1e-6
+    /// relative to the largest entry of the row, on a triple-pendulum experiment with a varying
+    /// input, at a point off the optimum.
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let rig = Rig::from_yaml_str(builtin::TRIPLE_TABLE2).unwrap();
+        let c = Combos::from_rig(&rig).unwrap();
+        let n = 3;
+        let k = 120;
+        let ex = Experiment {
+            name: "t".into(),
+            dt: 1e-3,
+            theta: (0..k)
+                .map(|i| {
+                    let t = i as f64 * 1e-3;
+                    vec![-2.5 + 0.3 * t, 0.4 - t, 0.2 * (10.0 * t).sin()]
+                })
+                .collect(),
+            u: (0..k).map(|i| 5.0 * (i as f64 * 0.05).sin()).collect(),
+            resolution: vec![std::f64::consts::TAU / 10000.0; 3],
+        };
+        let exps = [ex];
+        let layout = Layout::new(k, 50);
+        let segs = layout.starts.len();
+        let nsv = segs * 2 * n;
+        let prob = Problem {
+            n,
+            exps: &exps,
+            layouts: vec![layout],
+            offsets: vec![0],
+            n_state_vars: nsv,
+            free: (0..c.n_params()).collect(),
+            z_all: c.to_log(),
+            b1: c.b[0],
+            base: c.clone(),
+            sigma: vec![1e-3; 3],
+            seg_s: 0.05,
+            w: 10.0,
+        };
+        let mut z: Vec<f64> = (0..nsv).map(|i| 0.1 * (i as f64).sin() - 0.5).collect();
+        z.extend(c.to_log().iter().map(|v| v + 0.05));
+        let (rows, _, _, _) = prob.rows(&z, 0, true).unwrap();
+        let nv = prob.n_vars();
+        let mut dense = vec![vec![0.0; nv]; rows.len()];
+        for (r, (_, cols)) in rows.iter().enumerate() {
+            for &(j, v) in cols {
+                dense[r][j] += v;
+            }
+        }
+        for j in 0..nv {
+            let h = 1e-6;
+            let mut zp = z.clone();
+            zp[j] += h;
+            let mut zm = z.clone();
+            zm[j] -= h;
+            let (rp, _, _, _) = prob.rows(&zp, 0, false).unwrap();
+            let (rm, _, _, _) = prob.rows(&zm, 0, false).unwrap();
+            for r in 0..rows.len() {
+                let fd = (rp[r].0 - rm[r].0) / (2.0 * h);
+                let scale = dense[r].iter().fold(1e-3f64, |a, v| a.max(v.abs()));
+                assert!(
+                    (fd - dense[r][j]).abs() <= 1e-6 * scale,
+                    "row {r} col {j}: dual {} vs fd {fd}",
+                    dense[r][j]
+                );
+            }
+        }
+    }
+}
