@@ -188,6 +188,49 @@ fn identify_and_validate_from_bags() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 
+    // A swing-up planned on the identified rig, run in lockstep on the true plant (the
+    // simulator with the shipped rig): the 2-DOF controller must balance it.
+    let plan = p("plan.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_pendulum"))
+        .args([
+            "plan",
+            "--rig",
+            &out,
+            "--from",
+            "down-down",
+            "--to",
+            "up-up",
+            "--R",
+            "0.1",
+            "--guesses",
+            "2.2,2.5,3",
+            "--out",
+            &plan,
+        ])
+        .env("PENDULUM_PLAN_CACHE", p("plan-cache"))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let plan_out = String::from_utf8_lossy(&o.stdout);
+    eprintln!("{}", plan_out.lines().next().unwrap_or(""));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (code, stdout, stderr) = pendulum(&[
+        "validate",
+        "--rig",
+        &out,
+        "--plan",
+        &plan,
+        "--plant",
+        "nodes/model/rigs/double.yaml",
+    ]);
+    eprintln!("{stdout}");
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.lines().next().unwrap().starts_with("2-DOF")
+            && stdout.lines().next().unwrap().contains("SUCCESS"),
+        "{stdout}"
+    );
+
     // Bad input: no commands recorded; and a run at rest.
     record(
         Path::new(&p("nocmd.mcap")),
