@@ -13,6 +13,8 @@
 //!   of parameters the data do not excite.
 //! * [`validate`]: open-loop replay of a held-out run on a model, and when it parts from the
 //!   recording.
+//! * [`track`]: online tracking of the joint frictions during a run (sliding-window output
+//!   error fused recursively with forgetting), for the `pendulum-friction-monitor` node.
 //! * [`excite`]: excitation signals (windowed multisine of the cart position within the rail,
 //!   velocity and acceleration limits) for the `pendulum-exciter` node.
 //!
@@ -28,12 +30,14 @@ pub mod data;
 pub mod dual;
 pub mod excite;
 pub mod fit;
+pub mod track;
 pub mod validate;
 
 pub use combos::{Combos, ParamKind};
 pub use data::{bag_namespace, Experiment};
 pub use excite::{Multisine, MultisineSpec};
 pub use fit::{identify, FitOptions, FitReport, ParamEstimate, Progress};
+pub use track::{FrictionEstimate, FrictionTracker};
 pub use validate::{validate, ValidationReport};
 
 /// Why identification (or a step of it) failed.
