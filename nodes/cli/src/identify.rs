@@ -262,6 +262,12 @@ fn print_report(rep: &FitReport) {
             rep.fixed.join(", ")
         );
     }
+    if rep.combos.n_links() == 3 {
+        println!(
+            "paper 1's names: a11 = h1+h4, a22 = h2+h5, a33 = h3, b1 = h6, b2 = h7, b3 = h8, \
+             a12 = L1 b2 = h9, a13 = L1 b3 = h10, a23 = L2 b3 = h11"
+        );
+    }
     println!("scale-free combinations (what the data determine):");
     for ((n, s, u), (_, v, _)) in rep.start.scale_free().iter().zip(rep.combos.scale_free()) {
         println!(
