@@ -287,6 +287,13 @@ fn rig_yaml(rig: &Rig, rep: &FitReport, start: &str, bags: &[String]) -> String 
         bags.len(),
         bags.join(", ")
     ));
+    // The fit's scale is the start rig's b1; the rig below is the same dynamics scaled by k.
+    let k = Combos::from_rig(rig).map_or(f64::NAN, |c| c.b[0] / rep.combos.b[0]);
+    s.push_str(&format!(
+        "# Fitted (in the fit's scale, b1 = the start's {:.6e} kg m; the links below carry a, b, c\n\
+         # multiplied by k = {k:.6}, which changes nothing in the dynamics, and L as is):\n",
+        rep.combos.b[0]
+    ));
     for p in &rep.params {
         s.push_str(&match p.identified {
             true => format!(
@@ -295,7 +302,10 @@ fn rig_yaml(rig: &Rig, rep: &FitReport, start: &str, bags: &[String]) -> String 
                 p.value,
                 100.0 * p.rel_std_error
             ),
-            false => format!("#   {} not identified: kept at the start value\n", p.name),
+            false => format!(
+                "#   {} not identified: the start's {:.6e} kept (relative to b1)\n",
+                p.name, p.start
+            ),
         });
     }
     s.push_str(&format!(
