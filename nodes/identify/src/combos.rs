@@ -129,9 +129,7 @@ impl Combos {
 
     /// The fitted parameter `k` (natural units, see [`Self::param_info`]).
     pub fn param(&self, k: usize) -> f64 {
-        let n = self.n_links();
         let (_, kind, i) = self.param_info(k);
-        let _ = n;
         match kind {
             ParamKind::Inertia => self.a_diag[i],
             ParamKind::Moment => self.b[i],
