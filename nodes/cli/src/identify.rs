@@ -20,6 +20,7 @@ pub const USAGE: &str = "\
   pendulum identify BAG... --rig START.yaml --out RIG.yaml [--channels FILE] [--ns NS]
                     [--segment S] [--max-rel-se F] [--noise COUNTS] [--max-iterations N]
                     [--json REPORT.json] [--name NAME] [--truth RIG0.yaml]
+                    [--input commanded|cart [--accel-window W]]
       fit the model's identifiable combinations (a_ii, b_i, joint frictions c_i, pivot
       distances L_i; b_1 fixes the scale) to the encoder angles of the recordings, with the
       recorded cart acceleration as the input: multiple shooting (segments of S s, default
@@ -28,13 +29,16 @@ pub const USAGE: &str = "\
       relative standard error exceeds F (default 0.01) is not identified and stays at the start
       value. Writes RIG.yaml (start rig's masses kept, see pendulum_identify::combos) only if
       it is physical. --noise: encoder noise assumed besides quantisation (weights only).
-      --truth (simulated recordings): also print each combination's error against that rig";
+      --truth (simulated recordings): also print each combination's error against that rig.
+      --input cart: the input is the cart acceleration measured by the cart encoder
+      (Savitzky-Golay second derivative over 2W samples, default W = 15) instead of the
+      commanded one: for a drive that does not follow the command (a velocity loop)";
 
 /// Usage of `validate`.
 pub const VALIDATE_USAGE: &str = "\
   pendulum validate BAG --rig RIG.yaml [--baseline RIG0.yaml] [--plot OUT.png]
                     [--threshold-deg D] [--init-window S] [--ns NS] [--channels FILE]
-                    [--json OUT.json]
+                    [--json OUT.json] [--input commanded|cart [--accel-window W]]
       replay the recorded cart acceleration open loop on the rig's model from the recorded
       start (initial rates fitted over the first S s, default 0.2) and report when simulated
       and recorded angles part by more than D deg (default 5) and the RMS over the first 2 s;
@@ -46,11 +50,33 @@ pub const VALIDATE_USAGE: &str = "\
       identification): the 2-DOF run (success = balanced within 2 deg for 10 s after T) and the
       feedforward-only run (paper 1's measure: how long it follows the plan, to 10 deg)";
 
+/// Where the fit's input comes from.
+#[derive(Debug, Clone, Copy)]
+enum Input {
+    /// The commanded acceleration (ideal drive).
+    Commanded,
+    /// The cart encoder's acceleration (Savitzky–Golay, half window in samples).
+    Cart(usize),
+}
+
+fn input_option(a: &mut Args, usage: &str) -> Result<Input, CliError> {
+    let w: usize = a.get("accel-window", 15)?;
+    match a.get("input", "commanded".to_string())?.as_str() {
+        "commanded" => Ok(Input::Commanded),
+        "cart" => Ok(Input::Cart(w)),
+        o => Err(CliError::usage(
+            format!("--input {o:?}: commanded or cart"),
+            usage,
+        )),
+    }
+}
+
 fn load_experiment(
     path: &str,
     ns: Option<&str>,
     channels: Option<&str>,
     rig: &Rig,
+    input: Input,
 ) -> anyhow::Result<Experiment> {
     let bag = read_bag(Path::new(path)).with_context(|| format!("cannot read {path}"))?;
     if !bag.is_complete() {
@@ -68,13 +94,11 @@ fn load_experiment(
     let name = Path::new(path)
         .file_stem()
         .map_or_else(|| path.to_string(), |s| s.to_string_lossy().into_owned());
-    Ok(Experiment::from_bag(
-        &name,
-        &bag,
-        &ns,
-        &map,
-        &rig.sensors.link_counts_per_rev,
-    )?)
+    let e = Experiment::from_bag(&name, &bag, &ns, &map, &rig.sensors)?;
+    Ok(match input {
+        Input::Commanded => e,
+        Input::Cart(w) => e.with_measured_input(w)?,
+    })
 }
 
 /// Runs `pendulum identify <args>`.
@@ -86,6 +110,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let channels = a.opt("channels");
     let json = a.opt("json");
     let truth = a.opt("truth");
+    let input = input_option(&mut a, USAGE)?;
     let d = FitOptions::default();
     let opts = FitOptions {
         segment_s: a.get("segment", d.segment_s)?,
@@ -114,6 +139,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         truth.as_deref(),
         &name,
         &opts,
+        input,
     )?)
 }
 
@@ -128,12 +154,13 @@ fn identify_cmd(
     truth: Option<&str>,
     name: &str,
     opts: &FitOptions,
+    input: Input,
 ) -> anyhow::Result<()> {
     let truth = truth.map(Rig::load).transpose()?;
     let start = Rig::load(rig_path)?;
     let mut exps = Vec::new();
     for b in bags {
-        let e = load_experiment(b, ns, channels, &start)?;
+        let e = load_experiment(b, ns, channels, &start, input)?;
         eprintln!(
             "pendulum identify: {}: {} samples ({:.2} s), links moved by {} counts",
             e.name,
@@ -167,6 +194,14 @@ fn identify_cmd(
         }
     );
     print_report(&rep);
+    if rep.sigma_factor > 2.0 {
+        println!(
+            "WARNING: the residuals are {:.1} times the assumed encoder noise: the model does not \
+             explain the data (more noise than --noise says, or the drive does not follow the \
+             commanded acceleration: try --input cart); the standard errors are scaled by it",
+            rep.sigma_factor
+        );
+    }
     if let Some(t) = &truth {
         println!(
             "against the true rig {} (what is identified is compared):",
@@ -346,6 +381,7 @@ pub fn run_validate(args: &[String]) -> Result<(), CliError> {
     let channels = a.opt("channels");
     let thr_deg: f64 = a.get("threshold-deg", 5.0)?;
     let init: f64 = a.get("init-window", 0.2)?;
+    let input = input_option(&mut a, VALIDATE_USAGE)?;
     let plan = a.opt("plan");
     let plant = a.opt("plant");
     let noise: f64 = a.get("noise", 0.5)?;
@@ -379,6 +415,7 @@ pub fn run_validate(args: &[String]) -> Result<(), CliError> {
         channels.as_deref(),
         thr_deg,
         init,
+        input,
     )?)
 }
 
@@ -393,9 +430,10 @@ fn validate_cmd(
     channels: Option<&str>,
     thr_deg: f64,
     init: f64,
+    input: Input,
 ) -> anyhow::Result<()> {
     let rig = Rig::load(rig_path)?;
-    let ex = load_experiment(bag, ns, channels, &rig)?;
+    let ex = load_experiment(bag, ns, channels, &rig, input)?;
     let mut reports: Vec<(String, ValidationReport)> = Vec::new();
     let stem = |p: &str| {
         Path::new(p)

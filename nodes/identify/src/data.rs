@@ -10,6 +10,7 @@
 
 use std::collections::HashMap;
 
+use pendulum_model::Sensors;
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{RcpCommand, RcpSample};
 use pendulum_recorder::Bag;
@@ -30,6 +31,8 @@ pub struct Experiment {
     pub u: Vec<f64>,
     /// Encoder resolution of each link \[rad/count\] (the quantisation step), length N.
     pub resolution: Vec<f64>,
+    /// Cart position y_k \[m\] from the cart encoder, one per sample (empty if unknown).
+    pub cart: Vec<f64>,
 }
 
 impl Experiment {
@@ -78,11 +81,60 @@ impl Experiment {
             theta: self.theta[from..to].to_vec(),
             u: self.u[from..to].to_vec(),
             resolution: self.resolution.clone(),
+            cart: self
+                .cart
+                .get(from..to)
+                .map_or_else(Vec::new, <[f64]>::to_vec),
         }
     }
 
+    /// A copy whose input is the cart acceleration *measured* by the cart encoder instead of
+    /// the commanded one: for a drive that does not follow the command exactly (the rig's
+    /// velocity loop). u_k (held over `[t_k, t_{k+1})`) becomes 2c of the least-squares
+    /// parabola `y ≈ a + b τ + c τ²` through the 2W cart samples k−W+1 … k+W, τ measured from
+    /// the interval's midpoint (a Savitzky–Golay second derivative: it passes the pendulum's
+    /// frequencies, ≲ 10 Hz, and averages the encoder's quantisation). The first W−1 and
+    /// last W samples are dropped. `half_window` = W ≥ 2.
+    pub fn with_measured_input(&self, half_window: usize) -> Result<Experiment, IdentError> {
+        let w = half_window;
+        let k_len = self.len();
+        if self.cart.len() != k_len {
+            return Err(IdentError::BadData {
+                experiment: self.name.clone(),
+                why: "no cart positions recorded: the measured input needs the cart encoder".into(),
+            });
+        }
+        if w < 2 || k_len < 2 * w + 10 {
+            return Err(IdentError::BadData {
+                experiment: self.name.clone(),
+                why: format!(
+                    "{k_len} samples: too short for a {}-sample acceleration window",
+                    2 * w
+                ),
+            });
+        }
+        // Weights of the quadratic coefficient for symmetric τ_j = (j + ½)·dt, j = −W..W−1
+        // (odd moments vanish, so c decouples from b): c = Σ (τ_j² − m) y_j / Σ (τ_j² − m)².
+        let tau2: Vec<f64> = (0..2 * w)
+            .map(|j| ((j as f64 - w as f64 + 0.5) * self.dt).powi(2))
+            .collect();
+        let m = tau2.iter().sum::<f64>() / tau2.len() as f64;
+        let den: f64 = tau2.iter().map(|t| (t - m).powi(2)).sum();
+        let wts: Vec<f64> = tau2.iter().map(|t| (t - m) / den).collect();
+        let from = w - 1;
+        let to = k_len - w;
+        let mut out = self.slice(from, to);
+        out.name = format!("{} (measured input)", self.name);
+        for (i, k) in (from..to).enumerate() {
+            let c: f64 = (0..2 * w).map(|j| wts[j] * self.cart[k + 1 + j - w]).sum();
+            out.u[i] = 2.0 * c;
+        }
+        Ok(out)
+    }
+
     /// From decoded samples (in order) and the commands sent (any order): encoder counts →
-    /// angles with the channel map's zeros and `counts_per_rev` (one per link, from the rig),
+    /// angles with the channel map's zeros and the rig's `sensors` (one joint encoder per link),
+    /// the cart position from the cart encoder,
     /// sample times from the unit clock (must be uniform), inputs as in the module docs.
     /// Errors name the problem: no samples, a sequence gap, a non-uniform clock, a command
     /// that was applied but is not in the data, a non-finite value.
@@ -91,8 +143,9 @@ impl Experiment {
         samples: &[RcpSample],
         commands: &[RcpCommand],
         channels: &ChannelMap,
-        counts_per_rev: &[u32],
+        sensors: &Sensors,
     ) -> Result<Experiment, IdentError> {
+        let counts_per_rev = &sensors.link_counts_per_rev;
         let n = counts_per_rev.len();
         let bad = |why: String| IdentError::BadData {
             experiment: name.to_string(),
@@ -134,6 +187,13 @@ impl Experiment {
         let cmds: HashMap<u32, &RcpCommand> = commands.iter().map(|c| (c.sequence, c)).collect();
         let mut theta = Vec::with_capacity(samples.len());
         let mut u = Vec::with_capacity(samples.len());
+        let cart: Vec<f64> = samples
+            .iter()
+            .map(|s| {
+                channels.cart_zero_m
+                    + s.encoder[channels.cart_encoder] as f64 / sensors.cart_counts_per_metre
+            })
+            .collect();
         for s in samples {
             let row: Vec<f64> = (0..n)
                 .map(|i| {
@@ -177,6 +237,7 @@ impl Experiment {
                 .iter()
                 .map(|&c| std::f64::consts::TAU / c as f64)
                 .collect(),
+            cart,
         })
     }
 
@@ -187,7 +248,7 @@ impl Experiment {
         bag: &Bag,
         ns: &str,
         channels: &ChannelMap,
-        counts_per_rev: &[u32],
+        sensors: &Sensors,
     ) -> Result<Experiment, IdentError> {
         let topic_s = format!("/{ns}/rcp/sample");
         let topic_c = format!("/{ns}/rcp/command");
@@ -219,7 +280,7 @@ impl Experiment {
             .into_iter()
             .map(|(_, m)| m)
             .collect();
-        Experiment::from_samples(name, &samples, &commands, channels, counts_per_rev)
+        Experiment::from_samples(name, &samples, &commands, channels, sensors)
     }
 }
 

@@ -862,6 +862,7 @@ mod tests {
                 .collect(),
             u: (0..k).map(|i| 5.0 * (i as f64 * 0.05).sin()).collect(),
             resolution: vec![std::f64::consts::TAU / 10000.0; 3],
+            cart: vec![],
         };
         let exps = [ex];
         let layout = Layout::new(k, 50);

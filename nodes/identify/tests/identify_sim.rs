@@ -286,7 +286,7 @@ fn bags_round_trip_and_a_missing_topic_is_named() {
     let truth = Rig::from_yaml_str(builtin::DOUBLE).unwrap();
     let (s, c) = common::run(&truth, &[-150.0 * DEG, 0.0], 0.5, 0.5, 1, &|t| t.sin());
     let map = pendulum_msgs::io::ChannelMap::for_links(2);
-    let cpr = &truth.sensors.link_counts_per_rev;
+    let cpr = &truth.sensors;
     let direct = pendulum_identify::Experiment::from_samples("x", &s, &c, &map, cpr).unwrap();
     let full = common::write_bag("full", &s, Some(&c));
     let bag = pendulum_recorder::read_bag(&full).unwrap();
@@ -350,4 +350,72 @@ fn shipped_off20_rigs_follow_the_rule() {
             }
         }
     }
+}
+
+/// A drive that lags the command (first-order, 20 ms, as a velocity loop would): with the
+/// commanded acceleration as the input the fit is biased; with the acceleration measured by the
+/// cart encoder (Savitzky–Golay, 2 × 15 samples) it is back within 2 %.
+#[test]
+fn a_lagging_drive_needs_the_measured_input() {
+    let truth = Rig::from_yaml_str(builtin::DOUBLE).unwrap();
+    let start = common::off_by(&truth, 0.2);
+    let ms = common::multisine(8.0);
+    let lag = 0.02;
+    let exps = vec![
+        common::experiment_with_drive(
+            "swing1",
+            &truth,
+            &[-130.0 * DEG, 0.0],
+            4.0,
+            0.5,
+            1,
+            &|_| 0.0,
+            lag,
+        ),
+        common::experiment_with_drive(
+            "swing2",
+            &truth,
+            &[-180.0 * DEG, 100.0 * DEG],
+            4.0,
+            0.5,
+            2,
+            &|_| 0.0,
+            lag,
+        ),
+        common::experiment_with_drive(
+            "multisine",
+            &truth,
+            &[-180.0 * DEG, 0.0],
+            8.0,
+            0.5,
+            3,
+            &|t| ms.acceleration(t),
+            lag,
+        ),
+    ];
+    let want = Combos::from_rig(&truth).unwrap().scale_free();
+    let worst = |rep: &FitReport| {
+        rep.combos
+            .scale_free()
+            .iter()
+            .zip(&want)
+            .filter(|((n, _, _), _)| !n.starts_with("c2"))
+            .map(|((_, g, _), (_, w, _))| (g / w - 1.0).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let commanded = fit(&exps, &start).unwrap();
+    let measured: Vec<_> = exps
+        .iter()
+        .map(|e| e.with_measured_input(15).unwrap())
+        .collect();
+    let rep = fit(&measured, &start).unwrap();
+    eprintln!(
+        "lagging drive: commanded input: worst {:.3} %, s = {:.2}; measured input: worst {:.3} %, s = {:.2}",
+        100.0 * worst(&commanded),
+        commanded.sigma_factor,
+        100.0 * worst(&rep),
+        rep.sigma_factor
+    );
+    check(&rep, &truth, &start);
+    assert!(worst(&commanded) > 2.0 * worst(&rep));
 }

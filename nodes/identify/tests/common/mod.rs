@@ -18,6 +18,21 @@ pub fn run(
     seed: u64,
     u: &dyn Fn(f64) -> f64,
 ) -> (Vec<RcpSample>, Vec<RcpCommand>) {
+    run_with_drive(rig, theta0, secs, noise_counts, seed, u, 0.0)
+}
+
+/// [`run`] with a drive that does not follow the command exactly: the cart acceleration the
+/// simulator applies is the command through a first-order lag of `lag_s` seconds (0: ideal),
+/// while the recorded commands carry the commanded value (as on a rig with a velocity loop).
+pub fn run_with_drive(
+    rig: &Rig,
+    theta0: &[f64],
+    secs: f64,
+    noise_counts: f64,
+    seed: u64,
+    u: &dyn Fn(f64) -> f64,
+    lag_s: f64,
+) -> (Vec<RcpSample>, Vec<RcpCommand>) {
     let n = rig.links.len();
     let cfg = SimConfig {
         encoder_noise_counts: noise_counts,
@@ -34,6 +49,7 @@ pub fn run(
     let mut commands = Vec::new();
     let mut pending: Vec<RcpCommand> = Vec::new();
     let k_end = (secs / dt).round() as usize;
+    let mut actual = 0.0;
     for k in 0..k_end {
         let out = sim.tick(&pending, Time::default());
         pending.clear();
@@ -45,12 +61,40 @@ pub fn run(
             flags: RcpCommand::FLAG_ARM,
             ..RcpCommand::default()
         };
-        c.dac[map.accel_dac] = map.accel_to_volts(u(t_apply));
-        pending.push(c.clone());
-        commands.push(c);
+        let uc = u(t_apply);
+        c.dac[map.accel_dac] = map.accel_to_volts(uc);
+        commands.push(c.clone());
+        if lag_s > 0.0 {
+            actual += (uc - actual) * (1.0 - (-dt / lag_s).exp());
+            c.dac[map.accel_dac] = map.accel_to_volts(actual);
+        }
+        pending.push(c);
         samples.push(out.sample);
     }
     (samples, commands)
+}
+
+/// An experiment from a run with a lagging drive (see [`run_with_drive`]).
+#[allow(clippy::too_many_arguments)]
+pub fn experiment_with_drive(
+    name: &str,
+    rig: &Rig,
+    theta0: &[f64],
+    secs: f64,
+    noise_counts: f64,
+    seed: u64,
+    u: &dyn Fn(f64) -> f64,
+    lag_s: f64,
+) -> Experiment {
+    let (s, c) = run_with_drive(rig, theta0, secs, noise_counts, seed, u, lag_s);
+    Experiment::from_samples(
+        name,
+        &s,
+        &c,
+        &ChannelMap::for_links(rig.links.len()),
+        &rig.sensors,
+    )
+    .unwrap()
 }
 
 /// An experiment from such a run.
@@ -69,7 +113,7 @@ pub fn experiment(
         &s,
         &c,
         &ChannelMap::for_links(rig.links.len()),
-        &rig.sensors.link_counts_per_rev,
+        &rig.sensors,
     )
     .unwrap()
 }
