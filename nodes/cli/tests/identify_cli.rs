@@ -202,8 +202,9 @@ fn identify_and_validate_from_bags() {
             "up-up",
             "--R",
             "0.1",
-            "--guesses",
-            "2.2,2.5,3",
+            // The coarse grid the swing-up system test uses for the double (converges fast).
+            "--intervals",
+            "30",
             "--out",
             &plan,
         ])
