@@ -35,6 +35,9 @@
 //!   forward-mode dual numbers ([`Dual2`]) for exact Jacobians and Hessians.
 //! * [`integrate`]: fixed-step RK4 and adaptive Dormand–Prince 5(4).
 //! * [`mod@lqr`]: continuous algebraic Riccati equation and LQR gain.
+//! * [`rotary`]: the rotary (Furuta) pendulum with a DC motor (paper 2), its
+//!   rig file ([`rotary::RotaryRig`], `rigs/rotary-qube2.yaml`), energy and
+//!   linearisation.
 
 #![warn(missing_docs)]
 
@@ -43,6 +46,7 @@ pub mod chain;
 pub mod integrate;
 pub mod lqr;
 pub mod rig;
+pub mod rotary;
 
 pub use ad::{Dual2, Scalar};
 pub use chain::{AccelDerivatives, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS};
@@ -52,3 +56,4 @@ pub use integrate::{
 };
 pub use lqr::{care, care_residual, lqr, CareSolution, LqrError, LqrGain};
 pub use rig::{CartLimits, LinkParams, Rig, RigError, Sensors, MAX_LINKS};
+pub use rotary::{RotaryError, RotaryPendulum, RotaryRig};
