@@ -1,0 +1,34 @@
+# pendulum-deadbeat configuration (all fields optional; these are the defaults).
+# Units: s, rad/s, V, rad. See nodes/deadbeat/src/config.rs for every field.
+#
+# Paper 2 gives no omega_n, zeta or T (SPEC §4); these are our choices:
+# T = 50 ms (50 ticks of the 1 kHz unit) and N = 16, so a disturbance settles in
+# N*T = 0.8 s; the smoothing element omega_n = 20 rad/s, zeta = 0.9 is a little
+# faster than the pre-stabilised plant's fastest poles (-10) and slow enough
+# against T (omega_n*T = 1) to smooth the steps of u. Measured in lockstep with
+# the nonlinear model (tests/lockstep.rs), from alpha = 0.05 rad: N = 8 leaves
+# 7e-2 rad at N*T (the aggressive sequence swings far into the nonlinearity),
+# N = 12 leaves 2.7e-3, N = 16 leaves 5.5e-4 (1 %) with at most 0.7 V.
+horizon: 16                # N samples to settle (>= n+2 = 6; 6 is the unique minimum-time solution)
+period_s: 0.05             # T, deadbeat sample period [s]; a whole number of unit ticks
+omega_n: 20.0              # smoothing element natural frequency [rad/s]
+zeta: 0.9                  # smoothing element damping ratio
+unit_rate_hz: 1000.0       # the unit's sample rate [Hz] (1..2000)
+# Pre-stabilising poles [re, im] in rad/s: the roots of (s+10)^2 (s^2+4s+16), paper eq. 17.
+poles: [[-10.0, 0.0], [-10.0, 0.0], [-2.0, 3.4641016151377544], [-2.0, -3.4641016151377544]]
+input_weight: 1.0          # r on v_k^2 (N > 6)
+state_weights: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # Q on e_1..e_N (theta, alpha, theta', alpha', w, w'/omega_n)
+input_limit_v: 10.0        # |u_k| bound on the deadbeat input [V] (clarabel when active); null for none
+voltage_limit_v: 10.0      # clamp on the motor voltage [V]
+disturbance_threshold: 0.02  # a settled error above this starts a new episode (rad; rates /10)
+fall_angle_deg: 40.0       # |alpha| above this while balancing: back to swing-up
+balance: deadbeat          # deadbeat | lq (the comparison)
+lq_q: [5.0, 50.0, 0.5, 0.5]  # LQ weights on [theta, alpha, theta', alpha'] (balance: lq)
+lq_r: 1.0                  # LQ input weight [1/V^2]
+swing_up:
+  energy_gain: 4000.0      # (rad/s^2)/J of missing pendulum energy
+  max_accel: 120.0         # rad/s^2
+  arm_gain: 20.0           # (rad/s^2)/rad towards the arm set-point
+  arm_rate_gain: 4.0       # (rad/s^2)/(rad/s)
+  catch_angle_deg: 15.0    # hand over to balance below this |alpha|
+  energy_offset: 0.0005    # J above upright-at-rest, compensates damping
