@@ -26,8 +26,8 @@ balance: deadbeat          # deadbeat | lq (the comparison)
 lq_q: [5.0, 50.0, 0.5, 0.5]  # LQ weights on [theta, alpha, theta', alpha'] (balance: lq)
 lq_r: 1.0                  # LQ input weight [1/V^2]
 swing_up:
-  energy_gain: 4000.0      # (rad/s^2)/J of missing pendulum energy
-  max_accel: 120.0         # rad/s^2
+  energy_gain: 20000.0     # (rad/s^2)/J of missing pendulum energy (saturates until E is near E_ref)
+  max_accel: 40.0          # rad/s^2
   arm_gain: 20.0           # (rad/s^2)/rad towards the arm set-point
   arm_rate_gain: 4.0       # (rad/s^2)/(rad/s)
   catch_angle_deg: 15.0    # hand over to balance below this |alpha|

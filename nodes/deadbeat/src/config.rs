@@ -30,8 +30,8 @@ pub struct SwingUpConfig {
 impl Default for SwingUpConfig {
     fn default() -> Self {
         SwingUpConfig {
-            energy_gain: 4000.0,
-            max_accel: 120.0,
+            energy_gain: 20000.0,
+            max_accel: 40.0,
             arm_gain: 20.0,
             arm_rate_gain: 4.0,
             catch_angle_deg: 15.0,
@@ -159,7 +159,10 @@ impl DeadbeatConfig {
 
     /// The poles as [`Pole`]s.
     pub fn pole_list(&self) -> Vec<Pole> {
-        self.poles.iter().map(|p| Pole { re: p[0], im: p[1] }).collect()
+        self.poles
+            .iter()
+            .map(|p| Pole { re: p[0], im: p[1] })
+            .collect()
     }
 
     /// The design parameters.
@@ -190,10 +193,16 @@ impl DeadbeatConfig {
             ));
         }
         if self.horizon > MAX_HORIZON {
-            return bad(format!("horizon N = {}: at most {MAX_HORIZON}", self.horizon));
+            return bad(format!(
+                "horizon N = {}: at most {MAX_HORIZON}",
+                self.horizon
+            ));
         }
         if !(self.omega_n.is_finite() && self.omega_n > 0.0) {
-            return bad(format!("omega_n = {}: must be finite and > 0 rad/s", self.omega_n));
+            return bad(format!(
+                "omega_n = {}: must be finite and > 0 rad/s",
+                self.omega_n
+            ));
         }
         if !(self.zeta.is_finite() && self.zeta > 0.0 && self.zeta <= 10.0) {
             return bad(format!("zeta = {}: must be in (0, 10]", self.zeta));
@@ -218,14 +227,20 @@ impl DeadbeatConfig {
             ));
         }
         if self.poles.len() != 4 {
-            return bad(format!("poles: 4 needed (plant order), got {}", self.poles.len()));
+            return bad(format!(
+                "poles: 4 needed (plant order), got {}",
+                self.poles.len()
+            ));
         }
         crate::design::characteristic_polynomial(&self.pole_list())?;
         if !(self.input_weight.is_finite() && self.input_weight > 0.0) {
             return bad(format!("input_weight = {}: must be > 0", self.input_weight));
         }
         if self.state_weights.len() != AUG_DIM
-            || self.state_weights.iter().any(|q| !(q.is_finite() && *q >= 0.0))
+            || self
+                .state_weights
+                .iter()
+                .any(|q| !(q.is_finite() && *q >= 0.0))
         {
             return bad("state_weights: 6 finite numbers >= 0".into());
         }
@@ -235,7 +250,10 @@ impl DeadbeatConfig {
             }
         }
         if !(self.voltage_limit_v.is_finite() && self.voltage_limit_v > 0.0) {
-            return bad(format!("voltage_limit_v = {}: must be > 0", self.voltage_limit_v));
+            return bad(format!(
+                "voltage_limit_v = {}: must be > 0",
+                self.voltage_limit_v
+            ));
         }
         if !(self.disturbance_threshold.is_finite() && self.disturbance_threshold > 0.0) {
             return bad(format!(
@@ -305,11 +323,17 @@ mod tests {
     #[test]
     fn bad_configs_get_clear_errors() {
         let e = err_of("horizon: 5");
-        assert!(e.contains("horizon N = 5") && e.contains("minimum n+2 = 6"), "{e}");
+        assert!(
+            e.contains("horizon N = 5") && e.contains("minimum n+2 = 6"),
+            "{e}"
+        );
         let e = err_of("omega_n: -3");
         assert!(e.contains("omega_n = -3"), "{e}");
         let e = err_of("period_s: 0.0001");
-        assert!(e.contains("period_s = 0.0001") && e.contains("0.5 ms"), "{e}");
+        assert!(
+            e.contains("period_s = 0.0001") && e.contains("0.5 ms"),
+            "{e}"
+        );
         let e = err_of("period_s: 2.0");
         assert!(e.contains("period_s = 2"), "{e}");
         let e = err_of("period_s: 0.0505");

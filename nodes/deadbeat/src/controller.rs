@@ -30,7 +30,12 @@
 //! Pendulum energy `E = ½ Ĵ_p α̇² + m_p g l_p (cos α − 1)` (0 upright at
 //! rest). Arm acceleration `a = sat(k_E (E − E_ref) sign(α̇ cos α)) − k_θ (θ −
 //! θ_ref) − k_θ̇ θ̇`, which makes `dE/dt = m_p l_p L_r k_E |E − E_ref| |α̇ cos α|
-//! > 0` while E < E_ref; voltage `V = R_m J_0 a / k_t + k_m θ̇`. When |α|
+//! > 0` while E < E_ref (unsaturated, arm terms aside). The arm acceleration
+//! is realised by computed torque
+//! ([`RotaryPendulum::torque_for_arm_accel`]: the pendulum's reaction
+//! compensated — on this rig the pendulum's m_p L_r² is 3/4 of the arm-side
+//! inertia, and without it the arm barely moves at the pendulum's frequency)
+//! and `V = R_m τ / k_t + k_m θ̇`. When |α|
 //! (wrapped) < `catch_angle_deg` the balance controller takes over with the
 //! filter initialised so that V is continuous (w = V + K x, ẇ = 0); when
 //! |α| > `fall_angle_deg` while balancing, the swing-up resumes.
@@ -140,7 +145,8 @@ impl DeadbeatController {
         let aug = Augmented::new_digital(&a, &b, &cfg.design_params(), cfg.tick_s())?;
         let q = DMatrix::from_diagonal(&DVector::from_column_slice(&cfg.lq_q));
         let r = DMatrix::from_element(1, 1, cfg.lq_r);
-        let lq = pendulum_model::lqr(&a, &b, &q, &r).map_err(|e| DeadbeatError::Model(e.to_string()))?;
+        let lq =
+            pendulum_model::lqr(&a, &b, &q, &r).map_err(|e| DeadbeatError::Model(e.to_string()))?;
         let lq_k = RowDVector::from_iterator(4, lq.k.row(0).iter().copied());
         let target = aug.arm_target(0.0)?;
         Ok(DeadbeatController {
@@ -199,12 +205,12 @@ impl DeadbeatController {
     /// sample (starting an episode), the LQ and swing-up at once.
     pub fn set_arm_setpoint(&mut self, theta: f64) -> Result<(), DeadbeatError> {
         if !theta.is_finite() {
-            return Err(DeadbeatError::Config(format!("set-point {theta}: not finite")));
+            return Err(DeadbeatError::Config(format!(
+                "set-point {theta}: not finite"
+            )));
         }
         match self.mode {
-            ControlMode::Deadbeat { .. } | ControlMode::Hold => {
-                self.pending_setpoint = Some(theta)
-            }
+            ControlMode::Deadbeat { .. } | ControlMode::Hold => self.pending_setpoint = Some(theta),
             _ => {
                 self.setpoint = theta;
                 self.target = self.aug.arm_target(theta)?;
@@ -242,7 +248,12 @@ impl DeadbeatController {
                 js.velocity.len()
             )));
         }
-        let x = [js.position[0], js.position[1], js.velocity[0], js.velocity[1]];
+        let x = [
+            js.position[0],
+            js.position[1],
+            js.velocity[0],
+            js.velocity[1],
+        ];
         if x.iter().any(|v| !v.is_finite()) {
             return Err(DeadbeatError::BadState("non-finite value".into()));
         }
@@ -384,8 +395,13 @@ impl DeadbeatController {
         let remaining = n - ep.index;
         let result = if remaining >= AUG_DIM {
             self.stats.solves += 1;
-            self.aug
-                .solve(&e, remaining, self.target.u_ss, &self.weights, self.cfg.input_limit_v)
+            self.aug.solve(
+                &e,
+                remaining,
+                self.target.u_ss,
+                &self.weights,
+                self.cfg.input_limit_v,
+            )
         } else {
             self.stats.tail_solves += 1;
             self.aug.solve_tail(&e, remaining, self.target.u_ss)
@@ -447,8 +463,7 @@ impl DeadbeatController {
         let dir = (ad * alpha.cos()).signum();
         let a_e = (s.energy_gain * de * dir).clamp(-s.max_accel, s.max_accel);
         let a = a_e - s.arm_gain * (xw[0] - self.setpoint) - s.arm_rate_gain * td;
-        let m = &self.model.rig().motor;
-        m.resistance * self.model.arm_inertia() * a / m.torque_constant
-            + m.back_emf_constant * td
+        let tau = self.model.torque_for_arm_accel(xw, a);
+        self.model.voltage_for_torque(tau, td)
     }
 }

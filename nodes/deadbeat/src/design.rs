@@ -135,7 +135,7 @@ pub fn place(
     }
     let sv = ctrb.clone().svd(false, false).singular_values;
     let (smax, smin) = (sv.max(), sv.min());
-    if !(smin > 1e-12 * smax) {
+    if !gt(smin, 1e-12 * smax) {
         return Err(DeadbeatError::Uncontrollable(smin / smax));
     }
     // p(A) by Horner.
@@ -381,7 +381,12 @@ impl Augmented {
 
     /// Exact continuous-time propagation: ξ(τ) from ξ(0) = `xi` with u held for
     /// τ \[s\] (≥ 0).
-    pub fn propagate(&self, xi: &DVector<f64>, u: f64, tau: f64) -> Result<DVector<f64>, DeadbeatError> {
+    pub fn propagate(
+        &self,
+        xi: &DVector<f64>,
+        u: f64,
+        tau: f64,
+    ) -> Result<DVector<f64>, DeadbeatError> {
         let (p, g) = zoh(&self.f, &self.g, tau)?;
         Ok(p * xi + g.column(0) * u)
     }
@@ -393,7 +398,9 @@ impl Augmented {
     /// [`DeadbeatError::ImpossibleTarget`].
     pub fn target_for_output(&self, c: &RowDVector<f64>, y: f64) -> Result<Target, DeadbeatError> {
         if c.len() != AUG_DIM || !y.is_finite() || c.iter().any(|v| !v.is_finite()) {
-            return Err(DeadbeatError::Config("output row must be 6 finite numbers".into()));
+            return Err(DeadbeatError::Config(
+                "output row must be 6 finite numbers".into(),
+            ));
         }
         let mut m = DMatrix::zeros(AUG_DIM + 1, AUG_DIM + 1);
         m.view_mut((0, 0), (AUG_DIM, AUG_DIM)).copy_from(&self.f);
@@ -401,7 +408,7 @@ impl Augmented {
         m.view_mut((AUG_DIM, 0), (1, AUG_DIM)).copy_from(c);
         let sv = m.clone().svd(false, false).singular_values;
         let ratio = sv.min() / sv.max();
-        if !(ratio > 1e-10) {
+        if !gt(ratio, 1e-10) {
             return Err(DeadbeatError::ImpossibleTarget(format!(
                 "the output's DC gain is zero (σ_min/σ_max = {ratio:.1e}): no equilibrium has c·ξ = {y}"
             )));
@@ -480,7 +487,7 @@ impl Augmented {
         let j = self.paper_j(c, n_steps);
         let sv = j.clone().svd(false, false).singular_values;
         let ratio = sv.min() / sv.max();
-        if !(ratio > 1e-10) {
+        if !gt(ratio, 1e-10) {
             return Err(DeadbeatError::ImpossibleTarget(format!(
                 "J_k is singular (σ_min/σ_max = {ratio:.1e}): the output cannot hold a step"
             )));
@@ -545,7 +552,7 @@ impl Augmented {
             }
             return Ok(tail);
         }
-        if !(smin > 1e-13 * smax) {
+        if !gt(smin, 1e-13 * smax) {
             return Err(DeadbeatError::SingularJ(smin / smax));
         }
         // Objective ½ vᵀ H v + pᵀ v.
@@ -561,7 +568,7 @@ impl Augmented {
         let terminal_error = (&j * &v - &rhs).norm();
         let scale = rhs.norm() + e0.norm();
         let tol = if bounded { 1e-6 } else { 1e-9 };
-        if !(terminal_error <= tol * scale.max(1e-300)) && scale > 0.0 {
+        if !le(terminal_error, tol * scale.max(1e-300)) && scale > 0.0 {
             return Err(DeadbeatError::Numerical(format!(
                 "terminal error {terminal_error:e} of {scale:e}"
             )));
@@ -698,7 +705,7 @@ fn kkt(
     let sol = k
         .full_piv_lu()
         .solve(&b)
-        .ok_or_else(|| DeadbeatError::SingularJ(0.0))?;
+        .ok_or(DeadbeatError::SingularJ(0.0))?;
     if sol.iter().any(|v| !v.is_finite()) {
         return Err(DeadbeatError::Numerical("KKT solution not finite".into()));
     }
@@ -786,12 +793,7 @@ fn bounded_qp(
         }
     }
     // Clip the interior-point solution onto the box (it may overshoot by ~1e-10).
-    let v = DVector::from_iterator(
-        n,
-        sol.x
-            .iter()
-            .map(|v| (v + u_ss).clamp(-lim, lim) - u_ss),
-    );
+    let v = DVector::from_iterator(n, sol.x.iter().map(|v| (v + u_ss).clamp(-lim, lim) - u_ss));
     Ok(v)
 }
 
@@ -858,4 +860,14 @@ pub fn continuous_error(
 /// e^{Fτ} for documentation checks.
 pub fn transition(aug: &Augmented, tau: f64) -> Result<DMatrix<f64>, DeadbeatError> {
     Ok(expm(&(&aug.f * tau))?)
+}
+
+/// `a > b`, false when either is NaN (so `!gt(..)` rejects NaN).
+fn gt(a: f64, b: f64) -> bool {
+    a > b
+}
+
+/// `a <= b`, false when either is NaN.
+fn le(a: f64, b: f64) -> bool {
+    a <= b
 }

@@ -43,7 +43,11 @@ const PADE6: [f64; 7] = [
 pub fn expm(a: &DMatrix<f64>) -> Result<DMatrix<f64>, ExpmError> {
     let n = a.nrows();
     if a.ncols() != n {
-        return Err(ExpmError::Shape(format!("{}x{} is not square", n, a.ncols())));
+        return Err(ExpmError::Shape(format!(
+            "{}x{} is not square",
+            n,
+            a.ncols()
+        )));
     }
     if a.iter().any(|v| !v.is_finite()) {
         return Err(ExpmError::NotFinite);
@@ -138,7 +142,12 @@ mod tests {
             2.5f64.exp(),
             (-1e-3f64).exp(),
         ]));
-        close(&e, &want, 4e-15);
+        // Entry-wise relative: 2^s·ε with s = 7 squarings here.
+        for i in 0..4 {
+            let rel = (e[(i, i)] - want[(i, i)]).abs() / want[(i, i)];
+            assert!(rel < 1e-13, "entry {i}: {rel:e}");
+        }
+        assert_eq!(e[(0, 1)], 0.0);
         // Rotation: exp([[0, w], [-w, 0]]) = [[cos, sin], [-sin, cos]], w = 40 (11 squarings).
         let w = 40.0f64;
         let r = expm(&DMatrix::from_row_slice(2, 2, &[0.0, w, -w, 0.0])).unwrap();
@@ -168,7 +177,8 @@ mod tests {
             4,
             4,
             &[
-                0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 80.0, -9.0, 0.2, 0.0, 120.0, -6.0, -0.3,
+                0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 80.0, -9.0, 0.2, 0.0, 120.0, -6.0,
+                -0.3,
             ],
         ) * 0.05;
         let e = expm(&a).unwrap();
@@ -182,7 +192,12 @@ mod tests {
     #[test]
     fn zoh_scalar() {
         let (a, b, t) = (-4.0f64, 3.0f64, 0.25f64);
-        let (p, g) = zoh(&DMatrix::from_element(1, 1, a), &DMatrix::from_element(1, 1, b), t).unwrap();
+        let (p, g) = zoh(
+            &DMatrix::from_element(1, 1, a),
+            &DMatrix::from_element(1, 1, b),
+            t,
+        )
+        .unwrap();
         assert!((p[(0, 0)] - (a * t).exp()).abs() < 1e-15);
         assert!((g[(0, 0)] - ((a * t).exp() - 1.0) / a * b).abs() < 1e-15);
         let (_, g) = zoh(&DMatrix::zeros(1, 1), &DMatrix::from_element(1, 1, b), t).unwrap();
@@ -191,7 +206,10 @@ mod tests {
 
     #[test]
     fn bad_input() {
-        assert!(matches!(expm(&DMatrix::zeros(2, 3)), Err(ExpmError::Shape(_))));
+        assert!(matches!(
+            expm(&DMatrix::zeros(2, 3)),
+            Err(ExpmError::Shape(_))
+        ));
         let mut a = DMatrix::zeros(2, 2);
         a[(0, 1)] = f64::NAN;
         assert_eq!(expm(&a), Err(ExpmError::NotFinite));

@@ -26,8 +26,14 @@ fn params(period: f64) -> DesignParams {
 fn designs() -> Vec<(&'static str, Augmented)> {
     let (a, b) = plant();
     vec![
-        ("continuous T=0.1", Augmented::new(&a, &b, &params(0.1)).unwrap()),
-        ("continuous T=0.05", Augmented::new(&a, &b, &params(0.05)).unwrap()),
+        (
+            "continuous T=0.1",
+            Augmented::new(&a, &b, &params(0.1)).unwrap(),
+        ),
+        (
+            "continuous T=0.05",
+            Augmented::new(&a, &b, &params(0.05)).unwrap(),
+        ),
         (
             "digital 1 kHz T=0.05",
             Augmented::new_digital(&a, &b, &params(0.05), 1e-3).unwrap(),
@@ -51,7 +57,10 @@ fn pre_stabilising_poles_are_placed() {
     for s in [0.0, 1.0, -3.0, 7.5, -20.0] {
         let det = (DMatrix::identity(4, 4) * s - &acl).determinant();
         let want = (s + 10.0f64).powi(2) * (s * s + 4.0 * s + 16.0);
-        assert!((det - want).abs() <= 1e-9 * want.abs().max(1.0), "s={s}: {det} vs {want}");
+        assert!(
+            (det - want).abs() <= 1e-9 * want.abs().max(1.0),
+            "s={s}: {det} vs {want}"
+        );
     }
     // The paper's polynomial coefficients.
     let c = pendulum_deadbeat::design::characteristic_polynomial(&paper_poles()).unwrap();
@@ -79,12 +88,18 @@ fn minimum_horizon_gives_the_unique_solution() {
         }
         let rhs = -(&p * &e);
         let sv = j.clone().svd(true, true);
-        assert!(sv.singular_values.min() > 1e-12 * sv.singular_values.max(), "{name}");
+        assert!(
+            sv.singular_values.min() > 1e-12 * sv.singular_values.max(),
+            "{name}"
+        );
         let v = sv.solve(&rhs, 0.0).unwrap();
         let d = (DVector::from_vec(s.u.clone()) - &v).norm() / v.norm();
         assert!(d < 1e-8, "{name}: relative difference {d:e}");
         // Other weights, same answer.
-        let w = Weights { q: vec![1.0, 10.0, 0.1, 0.1, 0.01, 0.01], r: 7.0 };
+        let w = Weights {
+            q: vec![1.0, 10.0, 0.1, 0.1, 0.01, 0.01],
+            r: 7.0,
+        };
         let s2 = aug.solve(&e, 6, 0.0, &w, None).unwrap();
         let d2 = (DVector::from_vec(s2.u) - &v).norm() / v.norm();
         assert!(d2 < 1e-8, "{name}: weighted differs by {d2:e}");
@@ -98,7 +113,11 @@ fn minimum_horizon_gives_the_unique_solution() {
 fn horizon_n_plus_1_is_infeasible() {
     for (name, mut aug) in designs() {
         match aug.solve(&e0(), 5, 0.0, &Weights::default(), None) {
-            Err(DeadbeatError::Infeasible { horizon: 5, minimum: 6, residual }) => {
+            Err(DeadbeatError::Infeasible {
+                horizon: 5,
+                minimum: 6,
+                residual,
+            }) => {
                 assert!(residual > 1e-4, "{name}: residual {residual:e}");
             }
             other => panic!("{name}: {other:?}"),
@@ -128,7 +147,10 @@ fn continuous_error_is_zero_after_n_samples_between_samples_too() {
                 }
             }
             assert!(worst_after < 1e-9, "{name} N={n}: {worst_after:e}");
-            assert!(worst_before > 0.5, "{name} N={n}: transient {worst_before:e}");
+            assert!(
+                worst_before > 0.5,
+                "{name} N={n}: transient {worst_before:e}"
+            );
             println!("{name} N={n}: max ‖e(t)‖/‖e0‖ for t ≥ NT: {worst_after:.2e}");
         }
     }
@@ -146,12 +168,18 @@ fn continuous_error_checked_by_dopri5() {
     let e = e0();
     let s = aug.solve(&e, n, 0.0, &Weights::default(), None).unwrap();
     let t = aug.params.period;
-    let opts = Dopri5Options { rtol: 1e-12, atol: 1e-15, ..Dopri5Options::default() };
+    let opts = Dopri5Options {
+        rtol: 1e-12,
+        atol: 1e-15,
+        ..Dopri5Options::default()
+    };
     let mut x = e.clone();
     let mut worst: f64 = 0.0;
     for k in 0..n + 5 {
         let v = s.u.get(k).copied().unwrap_or(0.0);
-        let times: Vec<f64> = (1..=10).map(|i| k as f64 * t + i as f64 * t / 10.0).collect();
+        let times: Vec<f64> = (1..=10)
+            .map(|i| k as f64 * t + i as f64 * t / 10.0)
+            .collect();
         let f = &aug.f;
         let g = aug.g.column(0).into_owned();
         let out = dopri5_at(|_, x| f * x + &g * v, k as f64 * t, &x, &times, &opts).unwrap();
@@ -196,9 +224,15 @@ fn input_bounds_are_respected_or_reported() {
     let free = aug.solve(&e, 10, 0.0, &Weights::default(), None).unwrap();
     let peak = free.u.iter().fold(0.0f64, |m, u| m.max(u.abs()));
     let lim = 0.8 * peak;
-    let s = aug.solve(&e, 10, 0.0, &Weights::default(), Some(lim)).unwrap();
+    let s = aug
+        .solve(&e, 10, 0.0, &Weights::default(), Some(lim))
+        .unwrap();
     assert!(s.bounded);
-    assert!(s.u.iter().all(|u| u.abs() <= lim + 1e-9), "{:?} vs {lim}", s.u);
+    assert!(
+        s.u.iter().all(|u| u.abs() <= lim + 1e-9),
+        "{:?} vs {lim}",
+        s.u
+    );
     let scale = e.norm();
     let ce = continuous_error(&aug, &e, &s, 15, 10).unwrap();
     let after = ce
@@ -207,7 +241,9 @@ fn input_bounds_are_respected_or_reported() {
         .fold(0.0f64, |m, (_, x)| m.max(*x / scale));
     assert!(after < 1e-6, "bounded: residual {after:e}");
     // An unbounded solution within the bound is returned unchanged.
-    let s = aug.solve(&e, 10, 0.0, &Weights::default(), Some(2.0 * peak)).unwrap();
+    let s = aug
+        .solve(&e, 10, 0.0, &Weights::default(), Some(2.0 * peak))
+        .unwrap();
     assert!(!s.bounded);
     assert_eq!(s.u, free.u);
     // N = 6 cannot do it within a tenth of its own peak.
@@ -229,11 +265,17 @@ fn impossible_target_is_reported_and_paper_form_agrees() {
         let mut c_alpha = RowDVector::zeros(AUG_DIM);
         c_alpha[1] = 1.0;
         assert!(
-            matches!(aug.target_for_output(&c_alpha, 0.1), Err(DeadbeatError::ImpossibleTarget(_))),
+            matches!(
+                aug.target_for_output(&c_alpha, 0.1),
+                Err(DeadbeatError::ImpossibleTarget(_))
+            ),
             "{name}"
         );
         assert!(
-            matches!(aug.paper_step_sequence(&c_alpha, 6), Err(DeadbeatError::ImpossibleTarget(_))),
+            matches!(
+                aug.paper_step_sequence(&c_alpha, 6),
+                Err(DeadbeatError::ImpossibleTarget(_))
+            ),
             "{name}"
         );
         assert!(matches!(
@@ -246,17 +288,23 @@ fn impossible_target_is_reported_and_paper_form_agrees() {
         let paper = aug.paper_step_sequence(&c_arm, 6).unwrap();
         let target = aug.arm_target(1.0).unwrap();
         let e = -&target.xi;
-        let s = aug.solve(&e, 6, target.u_ss, &Weights::default(), None).unwrap();
+        let s = aug
+            .solve(&e, 6, target.u_ss, &Weights::default(), None)
+            .unwrap();
         assert_eq!(paper.len(), 7);
-        for k in 0..6 {
+        // The output form loses about log10 cond(J_0) digits (SPEC §4's hint):
+        // tolerance 10·cond·ε relative.
+        let cond = aug.paper_j_condition(&c_arm, 6);
+        let tol = 10.0 * cond * f64::EPSILON;
+        println!("{name}: cond(J_0) of the arm output = {cond:.2e}");
+        assert!(tol < 1e-4, "{name}: J_0 condition {cond:e}");
+        for (k, (p, u)) in paper.iter().zip(&s.u).enumerate() {
             assert!(
-                (paper[k] - s.u[k]).abs() < 1e-7 * paper[k].abs().max(1.0),
-                "{name} k={k}: {} vs {}",
-                paper[k],
-                s.u[k]
+                (p - u).abs() < tol * p.abs().max(1.0),
+                "{name} k={k}: {p} vs {u}"
             );
         }
-        assert!((paper[6] - target.u_ss).abs() < 1e-7 * target.u_ss.abs().max(1.0));
+        assert!((paper[6] - target.u_ss).abs() < tol * target.u_ss.abs().max(1.0));
         // The target is an equilibrium: F ξ* + G u_ss = 0, θ* = 1.
         let r = &aug.f * &target.xi + aug.g.column(0) * target.u_ss;
         assert!(r.norm() < 1e-12 && (target.xi[0] - 1.0).abs() < 1e-12);
@@ -271,16 +319,42 @@ fn bad_input_is_an_error() {
     let w = Weights::default();
     let mut nan = e0();
     nan[2] = f64::NAN;
-    assert!(matches!(aug.solve(&nan, 8, 0.0, &w, None), Err(DeadbeatError::Config(_))));
+    assert!(matches!(
+        aug.solve(&nan, 8, 0.0, &w, None),
+        Err(DeadbeatError::Config(_))
+    ));
     assert!(aug.solve(&e0(), 0, 0.0, &w, None).is_err());
     assert!(aug.solve(&DVector::zeros(5), 8, 0.0, &w, None).is_err());
-    assert!(aug.solve(&e0(), 8, 0.0, &Weights { r: 0.0, ..w.clone() }, None).is_err());
+    assert!(aug
+        .solve(
+            &e0(),
+            8,
+            0.0,
+            &Weights {
+                r: 0.0,
+                ..w.clone()
+            },
+            None
+        )
+        .is_err());
     assert!(aug.solve(&e0(), 8, 0.0, &w, Some(-1.0)).is_err());
     for p in [
-        DesignParams { omega_n: -20.0, ..params(0.05) },
-        DesignParams { zeta: 0.0, ..params(0.05) },
-        DesignParams { period: f64::NAN, ..params(0.05) },
-        DesignParams { poles: paper_poles()[..3].to_vec(), ..params(0.05) },
+        DesignParams {
+            omega_n: -20.0,
+            ..params(0.05)
+        },
+        DesignParams {
+            zeta: 0.0,
+            ..params(0.05)
+        },
+        DesignParams {
+            period: f64::NAN,
+            ..params(0.05)
+        },
+        DesignParams {
+            poles: paper_poles()[..3].to_vec(),
+            ..params(0.05)
+        },
     ] {
         assert!(Augmented::new(&a, &b, &p).is_err(), "{p:?}");
     }

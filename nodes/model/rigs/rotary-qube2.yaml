@@ -10,6 +10,14 @@
 # paper 2's (Kim, Kim, Lee): 2000 pulses/rev on the arm, 1024 on the pendulum,
 # read in quadrature (x4 counts). The QUBE's own encoders are 512 lines (2048
 # counts/rev); paper 2's are used because the issue asks for them.
+#
+# One deliberate deviation: the pendulum damping. The course file's
+# D_p = 5e-4 N m s/rad gives this 24 g pendulum a free-decay time constant
+# 2 J^_p / D_p = 0.53 s (amplitude halves in 0.37 s), whereas a real QUBE
+# pendulum swings freely for tens of seconds; with it no energy swing-up
+# within +-10 V reached upright in 15 s on a grid of gains (measured with
+# nodes/deadbeat's lockstep harness). D_p = 5e-5 (time constant 5.3 s) is
+# used instead; D_r keeps the course value.
 name: rotary-qube2
 gravity: 9.81              # m/s^2
 motor:
@@ -29,7 +37,7 @@ pendulum:
   mass: 0.024              # m_p [kg]
   com: 0.0645              # l_p, pivot to centre of mass = L_p / 2 [m]
   inertia: 3.3282e-5       # J_p = m_p L_p^2 / 12 about its centre of mass [kg m^2]
-  damping: 0.0005          # D_p, viscous, on the pendulum rate [N m s/rad]
+  damping: 0.00005         # D_p, viscous, on the pendulum rate [N m s/rad] (course file: 0.0005, see above)
 sensors:
   arm_counts_per_rev: 8000       # 2000 pulses/rev x4 (quadrature)
   pendulum_counts_per_rev: 4096  # 1024 pulses/rev x4 (quadrature)

@@ -176,7 +176,7 @@ impl RotaryRig {
                 mass: 0.024,
                 com: 0.0645,
                 inertia: 3.3282e-5,
-                damping: 0.0005,
+                damping: 0.00005,
             },
             sensors: RotarySensors {
                 arm_counts_per_rev: 8000,
@@ -369,6 +369,32 @@ impl RotaryPendulum {
         }
         let td = x.get(ARM_RATE).copied().unwrap_or(0.0);
         self.derivative_torque(x, self.motor_torque(v, td))
+    }
+
+    /// Computed torque: the arm torque τ [N m] that gives the arm the
+    /// acceleration `arm_accel` [rad/s²] at state `x` (the pendulum's reaction,
+    /// Coriolis terms and damping compensated), from the two equations of
+    /// motion with α̈ eliminated. NaN for a bad state.
+    pub fn torque_for_arm_accel(&self, x: &[f64], arm_accel: f64) -> f64 {
+        if x.len() != STATE_DIM {
+            return f64::NAN;
+        }
+        let (alpha, td, ad) = (x[PENDULUM], x[ARM_RATE], x[PENDULUM_RATE]);
+        let (s, c) = alpha.sin_cos();
+        let m = self.mass_matrix(alpha);
+        let h1 = -self.rig.arm.damping * td - 2.0 * self.jp * s * c * td * ad
+            + self.coupling * s * ad * ad;
+        let h2 =
+            -self.rig.pendulum.damping * ad + self.jp * s * c * td * td + self.gravity_torque * s;
+        let alpha_acc = (h2 - m[(1, 0)] * arm_accel) / m[(1, 1)];
+        m[(0, 0)] * arm_accel + m[(0, 1)] * alpha_acc - h1
+    }
+
+    /// The voltage \[V\] that produces arm torque `tau` [N m] at arm rate
+    /// `arm_rate` [rad/s] (inverse of [`Self::motor_torque`]; no clamping).
+    pub fn voltage_for_torque(&self, tau: f64, arm_rate: f64) -> f64 {
+        let m = &self.rig.motor;
+        m.resistance * tau / m.torque_constant + m.back_emf_constant * arm_rate
     }
 
     /// Total mechanical energy T + V [J], potential zero at the pivot height
@@ -640,6 +666,23 @@ mod tests {
         // Small-angle pendulum frequency hanging ≈ sqrt(m g l / Ĵ_p) with a fixed arm.
         let w2 = m.gravity_torque() / m.pendulum_pivot_inertia();
         assert!((w2 - 9.81 * 0.0645 / (0.129f64.powi(2) / 3.0)).abs() < 1e-9);
+    }
+
+    /// The computed torque realises the requested arm acceleration exactly
+    /// (through the full nonlinear ẋ), to 1e-9 relative.
+    #[test]
+    fn computed_torque_gives_the_arm_acceleration() {
+        let m = model();
+        for (x, a) in [
+            ([0.0, 2.0, 5.0, -3.0], 50.0),
+            ([1.0, -0.3, -2.0, 8.0], -120.0),
+        ] {
+            let tau = m.torque_for_arm_accel(&x, a);
+            let d = m.derivative_torque(&x, tau).unwrap();
+            assert!((d[2] - a).abs() < 1e-9 * a.abs(), "{} vs {a}", d[2]);
+            let v = m.voltage_for_torque(tau, x[2]);
+            assert!((m.motor_torque(v, x[2]) - tau).abs() < 1e-12);
+        }
     }
 
     #[test]
