@@ -14,6 +14,7 @@ period_s: 0.05             # T, deadbeat sample period [s]; a whole number of un
 omega_n: 20.0              # smoothing element natural frequency [rad/s]
 zeta: 0.9                  # smoothing element damping ratio
 unit_rate_hz: 1000.0       # the unit's sample rate [Hz] (1..2000)
+actuation_delay_ticks: 1   # a command acts from the tick after its sample (unit/simulator semantics); predicted over
 # Pre-stabilising poles [re, im] in rad/s: the roots of (s+10)^2 (s^2+4s+16), paper eq. 17.
 poles: [[-10.0, 0.0], [-10.0, 0.0], [-2.0, 3.4641016151377544], [-2.0, -3.4641016151377544]]
 input_weight: 1.0          # r on v_k^2 (N > 6)

@@ -67,6 +67,9 @@ pub struct DeadbeatConfig {
     /// The unit's sample rate [Hz], 1..=2000 (the controller runs once per
     /// unit sample; the deadbeat re-solves every T).
     pub unit_rate_hz: f64,
+    /// Ticks between the sample a command answers and the tick it acts from
+    /// (0..=5; 1 for the unit and the simulator: applied at the next tick).
+    pub actuation_delay_ticks: u32,
     /// Pre-stabilising poles `[re, im]` [rad/s] (4, conjugate pairs, Re < 0);
     /// default the paper's (s+10)²(s²+4s+16).
     pub poles: Vec<[f64; 2]>,
@@ -105,6 +108,7 @@ impl Default for DeadbeatConfig {
             omega_n: 20.0,
             zeta: 0.9,
             unit_rate_hz: 1000.0,
+            actuation_delay_ticks: 1,
             poles: paper_poles().iter().map(|p| [p.re, p.im]).collect(),
             input_weight: 1.0,
             state_weights: vec![0.0; AUG_DIM],
@@ -224,6 +228,12 @@ impl DeadbeatConfig {
             return bad(format!(
                 "period_s = {} is not a whole number of unit ticks (1/{} s): the unit cannot do it",
                 self.period_s, self.unit_rate_hz
+            ));
+        }
+        if self.actuation_delay_ticks > 5 {
+            return bad(format!(
+                "actuation_delay_ticks = {}: at most 5",
+                self.actuation_delay_ticks
             ));
         }
         if self.poles.len() != 4 {

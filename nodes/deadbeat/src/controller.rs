@@ -8,6 +8,14 @@
 //! the motor voltage \[V\]. It is called once per unit sample (1 kHz by
 //! default); every T it takes a deadbeat sample.
 //!
+//! ## Actuation delay
+//!
+//! The unit applies a command at the tick after the sample it answers
+//! (`pendulum_sim`'s tick semantics), so the voltage computed from the sample
+//! at t_k acts over [t_{k+1}, t_{k+2}]. With `actuation_delay_ticks = d` the
+//! controller predicts the state d ticks ahead with the nonlinear model over
+//! the voltages already sent, and evaluates the law there (at t + d·tick).
+//!
 //! ## Balance (deadbeat)
 //!
 //! The plant voltage is `V = −K x + w` every call (the pre-stabilising state
@@ -130,6 +138,8 @@ pub struct DeadbeatController {
     pending_start: bool,
     next_sample: f64,
     filter_zoh: Option<(f64, DMatrix<f64>, DVector<f64>)>,
+    /// Voltages computed but not yet applied (oldest first), `actuation_delay_ticks` long.
+    in_flight: std::collections::VecDeque<f64>,
     stats: ControllerStats,
 }
 
@@ -167,6 +177,7 @@ impl DeadbeatController {
             pending_start: false,
             next_sample: 0.0,
             filter_zoh: None,
+            in_flight: std::collections::VecDeque::new(),
             stats: ControllerStats::default(),
         })
     }
@@ -267,6 +278,26 @@ impl DeadbeatController {
         if !t.is_finite() {
             return Err(DeadbeatError::BadState(format!("time {t}: not finite")));
         }
+        // Actuation delay: the voltage computed now acts `d` ticks later, so
+        // the law is evaluated on the state predicted (nonlinear model, RK4)
+        // over the voltages already on their way, at t + d·tick.
+        let d = self.cfg.actuation_delay_ticks as usize;
+        let tick = self.cfg.tick_s();
+        let (x, t) = if d == 0 {
+            (x, t)
+        } else {
+            let mut xp = x;
+            for i in 0..d {
+                let v = self.in_flight.get(i).copied().unwrap_or(0.0);
+                for _ in 0..4 {
+                    xp = self
+                        .model
+                        .rk4_step(&xp, v, tick / 4.0)
+                        .map_err(|e| DeadbeatError::Model(e.to_string()))?;
+                }
+            }
+            (xp, t + d as f64 * tick)
+        };
         let dt = match self.last_time {
             Some(t0) if t > t0 && t - t0 <= 1.0 => t - t0,
             _ => 0.0,
@@ -330,6 +361,12 @@ impl DeadbeatController {
         };
         let voltage = voltage.clamp(-limit, limit);
         self.last_voltage = voltage;
+        if d > 0 {
+            self.in_flight.push_back(voltage);
+            while self.in_flight.len() > d {
+                self.in_flight.pop_front();
+            }
+        }
         Ok(StepOutput {
             voltage,
             mode: self.mode,

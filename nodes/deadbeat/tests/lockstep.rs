@@ -1,6 +1,7 @@
 //! The controller in lockstep with the nonlinear rotary model (issue 6, "on
 //! the nonlinear simulated rig"), one process, no DDS: true state measured,
-//! 1 kHz unit tick, the voltage held over each tick, RK4 with 10 substeps.
+//! 1 kHz unit tick, the voltage held over each tick and applied one tick
+//! after its sample (as the unit does), RK4 with 10 substeps.
 use pendulum_deadbeat::config::{BalanceMode, DeadbeatConfig};
 use pendulum_deadbeat::{ControlMode, DeadbeatController};
 use pendulum_model::{RotaryPendulum, RotaryRig};
@@ -44,17 +45,23 @@ pub fn run(
         mode: vec![],
     };
     let steps = (seconds / tick).round() as usize;
+    // The unit's semantics: the command answering the sample of tick k is
+    // applied from tick k+1 (the controller is configured with one tick of
+    // actuation delay and predicts over it).
+    let delay = ctl.config().actuation_delay_ticks as usize;
+    let mut queue: std::collections::VecDeque<f64> = std::iter::repeat_n(0.0, delay).collect();
     for k in 0..steps {
         let t = k as f64 * tick;
         event(t, ctl, &mut x);
         let out = ctl.step(&js(&x), t).unwrap();
+        queue.push_back(out.voltage);
+        let applied = queue.pop_front().unwrap();
         r.t.push(t);
         r.x.push(x);
-        r.v.push(out.voltage);
+        r.v.push(applied);
         r.mode.push(out.mode);
         for _ in 0..10 {
-            let next = m.rk4_step(&x, out.voltage, tick / 10.0).unwrap();
-            x = next;
+            x = m.rk4_step(&x, applied, tick / 10.0).unwrap();
         }
     }
     r
@@ -215,4 +222,52 @@ fn bad_joint_states_are_errors() {
         .unwrap()
         .voltage
         .is_finite());
+}
+
+/// The delay matters: without the prediction (delay 0 configured) on the
+/// delayed plant, the disturbance response leaves a larger residual. Reported,
+/// and the compensated one must be better.
+#[test]
+fn delay_compensation_is_needed() {
+    let mut res = vec![];
+    for comp in [true, false] {
+        let cfg = DeadbeatConfig::default();
+        let mut ctl = DeadbeatController::new(&rig(), cfg.clone()).unwrap();
+        ctl.start_balancing();
+        let m = RotaryPendulum::new(&rig()).unwrap();
+        let mut uncomp = DeadbeatController::new(
+            &rig(),
+            DeadbeatConfig {
+                actuation_delay_ticks: 0,
+                ..cfg.clone()
+            },
+        )
+        .unwrap();
+        uncomp.start_balancing();
+        let mut x = [0.0, 0.05, 0.0, 0.0];
+        let mut pending = 0.0;
+        let mut worst: f64 = 0.0;
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let v = if comp {
+                ctl.step(&js(&x), t).unwrap().voltage
+            } else {
+                uncomp.step(&js(&x), t).unwrap().voltage
+            };
+            let applied = pending;
+            pending = v;
+            if t >= cfg.horizon as f64 * cfg.period_s {
+                worst = worst.max(x[1].abs().max(x[0].abs()));
+            }
+            for _ in 0..10 {
+                x = m.rk4_step(&x, applied, 1e-4).unwrap();
+            }
+        }
+        res.push(worst);
+    }
+    println!(
+        "alpha0 = 0.05 rad, 1 tick delay: residual after N*T {:.2e} rad with prediction, {:.2e} without",
+        res[0], res[1]
+    );
+    assert!(res[0] < res[1]);
 }
