@@ -19,6 +19,7 @@
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 pub mod io;
+pub mod rotary_io;
 pub mod std_types;
 pub use std_types::{
     Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, StringMsg, Time,

@@ -18,6 +18,19 @@
 //!   ([`controller::DeadbeatController::step`]: joint state and time in, motor
 //!   voltage out) — and an LQ balance mode on the same plant for comparison.
 //! * [`config`]: the YAML configuration of the `pendulum-deadbeat` node.
+//! * [`report`]: figures of merit of a recorded scenario (`pendulum-deadbeat-report`).
+//!
+//! ## Node `pendulum-deadbeat`
+//!
+//! | topic | type | direction | rate | QoS |
+//! |---|---|---|---|---|
+//! | `/<ns>/joint_states` | `sensor_msgs/msg/JointState` (names `arm`, `pendulum`) | sub | one per sample (1 kHz) | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub (sequence numbers only) | 1–2 kHz | same |
+//! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` (motor voltage as PWM duty) | pub | one per joint state | same |
+//! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` (named values: voltage, u, w, arm_setpoint, pendulum_energy, mode, deadbeat_sample) | pub | one per joint state | same |
+//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | every 1000 commands | reliable, volatile, keep-last 10 |
+//!
+//! `<ns>` defaults to `rotary_pendulum`; see `src/main.rs` for the options.
 //!
 //! No I/O except reading a config file, no clocks, no threads: time is an
 //! argument. Bad configuration or input gives a [`DeadbeatError`], never a
@@ -45,6 +58,7 @@ pub mod config;
 pub mod controller;
 pub mod design;
 pub mod expm;
+pub mod report;
 
 pub use config::DeadbeatConfig;
 pub use controller::{ControlMode, DeadbeatController, StepOutput};

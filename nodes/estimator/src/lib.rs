@@ -34,6 +34,11 @@
 //! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | 1 Hz | reliable, volatile, keep-last 10 |
 //!
 //! The JointState's header is the sample's (same stamp, `frame_id`), names `cart`, `theta1`, …
+//!
+//! With a rotary rig (`--rig nodes/model/rigs/rotary-qube2.yaml`) the node publishes
+//! `/rotary_pendulum/joint_states` (same type, rate and QoS) with names `arm`, `pendulum`
+//! (angles rad, the pendulum from upright and not wrapped; rates rad/s), from the kinematic
+//! observers ([`rotary`]); the commands are then ignored (no model-based filter).
 
 use std::collections::VecDeque;
 
@@ -43,6 +48,7 @@ use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{JointState, RcpCommand, RcpSample};
 
 pub mod ekf;
+pub mod rotary;
 
 pub use ekf::{Ekf, EkfConfig};
 

@@ -2,9 +2,12 @@
 
 use std::time::Duration;
 
+use pendulum_estimator::rotary::RotaryEstimator;
 use pendulum_estimator::{Estimator, EstimatorConfig};
+use pendulum_model::rotary::{is_rotary_rig_file, RotaryRig};
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
+use pendulum_msgs::rotary_io::RotaryChannelMap;
 use pendulum_msgs::{
     DiagnosticArray, DiagnosticStatus, JointState, KeyValue, RcpCommand, RcpSample,
 };
@@ -16,9 +19,11 @@ use pendulum_ros::{qos, RosEnv, RosNode};
 
 const USAGE: &str = "\
 usage: pendulum-estimator --rig FILE [options]
-  --rig FILE          rig file (YAML): encoder resolutions
-  --channels FILE     channel map (YAML); default: cart on encoder 0, links on 1..
-  --ns NAME           topic namespace (default cart_pendulum)
+  --rig FILE          rig file (YAML): encoder resolutions; a rotary rig (`motor:` section)
+                      publishes joints `arm`, `pendulum`
+  --channels FILE     channel map (YAML); default: cart on encoder 0, links on 1..;
+                      rotary: arm on encoder 0, pendulum on 1 (reads 0 hanging)
+  --ns NAME           topic namespace (default cart_pendulum; rotary_pendulum for a rotary rig)
   --rate HZ           the unit's sample rate (default 1000)
   --bandwidth HZ      observer bandwidth (default 30)";
 
@@ -32,11 +37,45 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// The cart or the rotary estimator.
+enum Est {
+    Cart(Box<Estimator>),
+    Rotary(Box<RotaryEstimator>),
+}
+
+impl Est {
+    fn command(&mut self, c: &RcpCommand) {
+        if let Est::Cart(e) = self {
+            e.command(c);
+        }
+    }
+    fn step(&mut self, s: &RcpSample) -> JointState {
+        match self {
+            Est::Cart(e) => e.step(s),
+            Est::Rotary(e) => e.step(s),
+        }
+    }
+    fn counters(&self) -> (u64, u64, u64) {
+        match self {
+            Est::Cart(e) => (e.bridged_periods, e.irregular_samples, e.unknown_commands),
+            Est::Rotary(e) => (e.bridged_periods, e.irregular_samples, 0),
+        }
+    }
+}
+
 fn run() -> anyhow::Result<()> {
     let mut args = Args::from_env(&[], USAGE)?;
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
-    let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let rotary = is_rotary_rig_file(&rig_path);
+    let ns: String = args.get(
+        "ns",
+        if rotary {
+            topics::ROTARY_PENDULUM.to_string()
+        } else {
+            topics::CART_PENDULUM.to_string()
+        },
+    )?;
     let d = EstimatorConfig::default();
     let cfg = EstimatorConfig {
         rate_hz: args.get("rate", d.rate_hz)?,
@@ -47,10 +86,17 @@ fn run() -> anyhow::Result<()> {
     };
     args.finish()?;
 
-    let rig = Rig::load(&rig_path)?;
-    let n = rig.links.len();
-    let channels = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
-    let mut est = Estimator::new(&rig, channels, &cfg)?;
+    let mut est = if rotary {
+        let rig = RotaryRig::load(&rig_path)?;
+        let channels = RotaryChannelMap::load_or_default(channels_path.as_deref())
+            .map_err(|e| anyhow::anyhow!(e))?;
+        Est::Rotary(Box::new(RotaryEstimator::new(&rig, channels, &cfg)?))
+    } else {
+        let rig = Rig::load(&rig_path)?;
+        let n = rig.links.len();
+        let channels = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
+        Est::Cart(Box::new(Estimator::new(&rig, channels, &cfg)?))
+    };
 
     let shutdown = Shutdown::install()?;
     let env = RosEnv::from_env()?;
@@ -115,6 +161,7 @@ fn run() -> anyhow::Result<()> {
                 .map_err(|e| anyhow::anyhow!("publish joint_states: {e}"))?;
             samples += 1;
             if samples % diag_every == 0 {
+                let (bridged, irregular, unknown) = est.counters();
                 let d = DiagnosticArray {
                     header: stamp,
                     status: vec![DiagnosticStatus {
@@ -130,9 +177,9 @@ fn run() -> anyhow::Result<()> {
                             KeyValue::new("samples", samples),
                             KeyValue::new("missing_samples", gaps),
                             KeyValue::new("undecodable_samples", bad),
-                            KeyValue::new("bridged_periods", est.bridged_periods),
-                            KeyValue::new("irregular_samples", est.irregular_samples),
-                            KeyValue::new("unknown_commands", est.unknown_commands),
+                            KeyValue::new("bridged_periods", bridged),
+                            KeyValue::new("irregular_samples", irregular),
+                            KeyValue::new("unknown_commands", unknown),
                         ],
                     }],
                 };

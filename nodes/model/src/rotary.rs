@@ -518,6 +518,21 @@ impl RotaryPendulum {
     }
 }
 
+/// Whether a rig file's YAML text describes a rotary rig (it has a top-level
+/// `motor` mapping) rather than a cart pendulum: how the nodes pick the model
+/// from `--rig FILE`. Text that is not YAML is not rotary.
+pub fn is_rotary_rig_text(text: &str) -> bool {
+    serde_yaml_ng::from_str::<serde_yaml_ng::Value>(text)
+        .ok()
+        .and_then(|v| v.get("motor").map(|m| m.is_mapping()))
+        .unwrap_or(false)
+}
+
+/// [`is_rotary_rig_text`] of a file (false if it cannot be read).
+pub fn is_rotary_rig_file(path: impl AsRef<Path>) -> bool {
+    std::fs::read_to_string(path).is_ok_and(|t| is_rotary_rig_text(&t))
+}
+
 /// Wraps an angle to (−π, π] \[rad\] (NaN stays NaN).
 pub fn wrap_angle(a: f64) -> f64 {
     let w = a.rem_euclid(std::f64::consts::TAU);
@@ -683,6 +698,14 @@ mod tests {
             let v = m.voltage_for_torque(tau, x[2]);
             assert!((m.motor_torque(v, x[2]) - tau).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn rig_kind_is_detected() {
+        assert!(is_rotary_rig_text(builtin::ROTARY_QUBE2));
+        assert!(!is_rotary_rig_text(crate::rig::builtin::SINGLE));
+        assert!(!is_rotary_rig_text("motor: 3"));
+        assert!(!is_rotary_rig_text(": not yaml ["));
     }
 
     #[test]

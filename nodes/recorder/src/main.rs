@@ -12,6 +12,7 @@
 //! | `/<ns>/plan` | `pendulum_msgs/msg/Plan` | `qos::latched()`: reliable, transient-local, keep-last 1 |
 //! | `/<ns>/controller/status` | `pendulum_msgs/msg/ControllerStatus` | `qos::stream()` |
 //! | `/<ns>/controller/command` | `std_msgs/msg/String` | `qos::default_profile()` |
+//! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` | `qos::stream()` |
 //!
 //! All are subscriptions. Every subscription is polled with mio (50 ms timeout) on the main
 //! thread and drained on readiness. Each message is stored with log time = wall-clock receive
@@ -222,6 +223,7 @@ fn run() -> anyhow::Result<()> {
         stream::<Plan>(&mut node, &mut w, &topics.plan(), &qos::latched())?,
         stream::<ControllerStatus>(&mut node, &mut w, &topics.controller_status(), &s)?,
         stream::<StringMsg>(&mut node, &mut w, &topics.controller_command(), &d)?,
+        stream::<JointState>(&mut node, &mut w, &topics.deadbeat_signals(), &s)?,
     ];
     let mut poll = Poll::new()?;
     for (i, s) in streams.iter_mut().enumerate() {

@@ -3,6 +3,8 @@
 
 /// Default namespace of the triple pendulum on a cart.
 pub const CART_PENDULUM: &str = "cart_pendulum";
+/// Default namespace of the rotary (Furuta) pendulum.
+pub const ROTARY_PENDULUM: &str = "rotary_pendulum";
 /// Simulation time (`rosgraph_msgs/msg/Clock`), published by the simulator in lockstep.
 pub const CLOCK: &str = "/clock";
 /// Diagnostics (`diagnostic_msgs/msg/DiagnosticArray`), 1 Hz from every node.
@@ -66,6 +68,12 @@ impl RigTopics {
     /// `start-feedforward`, `stop`, `reset`.
     pub fn controller_command(&self) -> String {
         self.t("controller/command")
+    }
+
+    /// `sensor_msgs/msg/JointState` of named controller values from the rotary pendulum's
+    /// deadbeat controller (`pendulum-deadbeat`), one per step.
+    pub fn deadbeat_signals(&self) -> String {
+        self.t("deadbeat/signals")
     }
 
     /// A node name in the rig's namespace.

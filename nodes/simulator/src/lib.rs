@@ -23,6 +23,14 @@
 //!
 //! `<ns>` defaults to `cart_pendulum`.
 //!
+//! With a rotary rig file (`--rig nodes/model/rigs/rotary-qube2.yaml`, recognised by its
+//! `motor:` section) the node serves the rotary (Furuta) pendulum ([`rotary`]) under
+//! `<ns>` = `rotary_pendulum`, with the same topics, types, rates and QoS: `rcp/sample` carries
+//! the arm (encoder 0, 2000 pulses/rev ×4) and pendulum (encoder 1, 1024 ×4) counts, the
+//! motor voltage is PWM channel 0 × 10 V (a [`pendulum_msgs::rotary_io::RotaryChannelMap`]),
+//! `sim/true_state` has names `arm`, `pendulum` (positions rad, rates rad/s, effort: the motor
+//! torque N m), and `--impulse S:R` taps the pendulum (adds R rad/s to α̇ at sim time S).
+//!
 //! ## Tick semantics (the unit's)
 //!
 //! At tick k the simulator (1) takes the newest valid command received since tick k−1 and
@@ -43,6 +51,7 @@ use pendulum_msgs::{
 
 pub mod latency;
 pub mod rng;
+pub mod rotary;
 
 pub use latency::LatencyStats;
 
@@ -446,7 +455,7 @@ impl Simulator {
 
 /// Encoder reading of a continuous position in counts: additive Gaussian noise of std `noise`
 /// counts, rounding, and the wrap-around of a 32-bit hardware counter.
-fn quantise(rng: &mut rng::SplitMix64, counts: f64, noise: f64) -> i32 {
+pub(crate) fn quantise(rng: &mut rng::SplitMix64, counts: f64, noise: f64) -> i32 {
     let c = if noise > 0.0 {
         counts + noise * rng.normal()
     } else {

@@ -5,20 +5,98 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
+use pendulum_model::rotary::{is_rotary_rig_file, RotaryRig};
 use pendulum_model::{CartPendulum, Rig};
 use pendulum_msgs::io::ChannelMap;
+use pendulum_msgs::rotary_io::RotaryChannelMap;
+use pendulum_msgs::DiagnosticArray;
 use pendulum_msgs::{Clock, KeyValue, RcpCommand, Time};
 use pendulum_ros::args::Args;
 use pendulum_ros::shutdown::Shutdown;
 use pendulum_ros::topics::{self, RigTopics};
 use pendulum_ros::{qos, RosEnv, RosNode};
-use pendulum_sim::{initial_state, LatencyStats, SimConfig, Simulator};
+use pendulum_sim::rotary::{RotarySimConfig, RotarySimulator};
+use pendulum_sim::{initial_state, LatencyStats, SimConfig, SimStats, Simulator, TickOutput};
+
+/// The cart or the rotary rig, behind the same tick loop.
+enum Sim {
+    Cart(Box<Simulator>),
+    Rotary(Box<RotarySimulator>),
+}
+
+impl Sim {
+    fn period(&self) -> f64 {
+        match self {
+            Sim::Cart(s) => s.period(),
+            Sim::Rotary(s) => s.period(),
+        }
+    }
+    fn time(&self) -> f64 {
+        match self {
+            Sim::Cart(s) => s.time(),
+            Sim::Rotary(s) => s.time(),
+        }
+    }
+    fn last_sequence(&self) -> u32 {
+        match self {
+            Sim::Cart(s) => s.last_sequence(),
+            Sim::Rotary(s) => s.last_sequence(),
+        }
+    }
+    fn stats(&self) -> &SimStats {
+        match self {
+            Sim::Cart(s) => s.stats(),
+            Sim::Rotary(s) => s.stats(),
+        }
+    }
+    fn tick(&mut self, received: &[RcpCommand], stamp: Time) -> TickOutput {
+        match self {
+            Sim::Cart(s) => s.tick(received, stamp),
+            Sim::Rotary(s) => s.tick(received, stamp),
+        }
+    }
+    fn diagnostics(&self, stamp: Time, extra: Vec<KeyValue>) -> DiagnosticArray {
+        match self {
+            Sim::Cart(s) => s.diagnostics(stamp, extra),
+            Sim::Rotary(s) => s.diagnostics(stamp, extra),
+        }
+    }
+}
+
+/// `S:RADPS,S:RADPS,…`: pendulum-rate impulses at sim times (rotary rig).
+fn parse_impulses(s: &str) -> anyhow::Result<Vec<(f64, f64)>> {
+    s.split(',')
+        .map(|p| {
+            let (t, v) = p
+                .split_once(':')
+                .with_context(|| format!("--impulse {p:?}: expected SECONDS:RAD_PER_S"))?;
+            let t: f64 = t
+                .trim()
+                .parse()
+                .with_context(|| format!("--impulse time {t:?}"))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .with_context(|| format!("--impulse rate {v:?}"))?;
+            if !(t.is_finite() && t >= 0.0 && v.is_finite()) {
+                bail!("--impulse {p:?}: time must be >= 0 and both finite");
+            }
+            Ok((t, v))
+        })
+        .collect()
+}
 
 const USAGE: &str = "\
 usage: pendulum-sim --rig FILE [options]
-  --rig FILE              rig file (YAML), e.g. nodes/model/rigs/triple-table2.yaml
-  --channels FILE         channel map (YAML); default: cart on encoder 0, links on 1.., accel on DAC 0
-  --ns NAME               topic namespace (default cart_pendulum)
+  --rig FILE              rig file (YAML), e.g. nodes/model/rigs/triple-table2.yaml, or a rotary
+                          rig (nodes/model/rigs/rotary-qube2.yaml: recognised by its `motor:`)
+  --channels FILE         channel map (YAML); default: cart on encoder 0, links on 1.., accel on
+                          DAC 0; rotary: arm on encoder 0, pendulum on 1, motor on PWM 0 (10 V)
+  --ns NAME               topic namespace (default cart_pendulum; rotary_pendulum for a rotary rig)
+ rotary rig only:
+  --arm DEG               initial arm angle (default 0)
+  --alpha DEG             initial pendulum angle from upright (default 180: hanging)
+  --impulse S:R,..        add R rad/s to the pendulum rate at sim time S (disturbance taps)
   --rate HZ               sample rate, 1..2000 (default 1000)
   --lockstep              advance one sample per command and publish /clock (default: real time)
   --duration S            stop after S seconds of sim time (default 0: until SIGINT/SIGTERM)
@@ -105,7 +183,21 @@ fn run() -> anyhow::Result<()> {
     let mut args = Args::from_env(&["lockstep"], USAGE)?;
     let rig_path: String = args.required("rig")?;
     let channels_path = args.opt("channels");
-    let ns: String = args.get("ns", topics::CART_PENDULUM.to_string())?;
+    let rotary = is_rotary_rig_file(&rig_path);
+    let ns: String = args.get(
+        "ns",
+        if rotary {
+            topics::ROTARY_PENDULUM.to_string()
+        } else {
+            topics::CART_PENDULUM.to_string()
+        },
+    )?;
+    let arm_deg: f64 = args.get("arm", 0.0)?;
+    let alpha_deg: f64 = args.get("alpha", 180.0)?;
+    let mut impulses = match args.opt("impulse") {
+        None => vec![],
+        Some(s) => parse_impulses(&s)?,
+    };
     let rate: f64 = args.get("rate", 1000.0)?;
     let lockstep = args.flag("lockstep");
     let duration: f64 = args.get("duration", 0.0)?;
@@ -123,41 +215,45 @@ fn run() -> anyhow::Result<()> {
     let latency_out = args.opt("latency-out");
     args.finish()?;
 
-    let rig = Rig::load(&rig_path)?;
-    if !(0.0..0.5).contains(&param_error) {
-        bail!("--param-error {param_error}: must be in [0, 0.5)");
-    }
-    let rig = if param_error > 0.0 {
-        let mut g = pendulum_sim::rng::SplitMix64::new(param_seed);
-        let p = rig.perturbed(param_error, || g.uniform());
-        p.validate()
-            .map_err(|e| anyhow::anyhow!("perturbed rig: {e}"))?;
-        eprintln!(
-            "pendulum-sim: plant differs from {rig_path} by up to {param_error}: {:?}",
-            p.links
-        );
-        p
-    } else {
-        rig
-    };
-    let n = rig.links.len();
-    let channels = ChannelMap::load_or_default(channels_path.as_deref(), n)?;
-    let angles = match theta {
-        None => vec![0.0; n],
-        Some(s) => parse_angles(&s)?,
-    };
-    let model = CartPendulum::new(&rig)?;
-    let x0 = initial_state(&model, &angles, cart)?;
     let topics = RigTopics::new(&ns);
-    let cfg = SimConfig {
-        rate_hz: rate,
-        substeps,
-        encoder_noise_counts: noise,
-        seed,
-        channels,
-        frame_id: topics.namespace().to_string(),
+    let (mut sim, rig_name, links) = if rotary {
+        if theta.is_some() || cart != 0.0 || param_error != 0.0 {
+            bail!("--theta, --cart and --param-error are for cart rigs; use --arm/--alpha");
+        }
+        let rig = RotaryRig::load(&rig_path)?;
+        let channels = RotaryChannelMap::load_or_default(channels_path.as_deref())
+            .map_err(|e| anyhow::anyhow!(e))?;
+        let cfg = RotarySimConfig {
+            rate_hz: rate,
+            substeps,
+            encoder_noise_counts: noise,
+            seed,
+            channels,
+            frame_id: topics.namespace().to_string(),
+        };
+        let x0 = [arm_deg.to_radians(), alpha_deg.to_radians(), 0.0, 0.0];
+        let name = rig.name.clone();
+        (
+            Sim::Rotary(Box::new(RotarySimulator::new(&rig, cfg, x0)?)),
+            name,
+            "rotary".to_string(),
+        )
+    } else {
+        if !impulses.is_empty() {
+            bail!("--impulse is for rotary rigs");
+        }
+        cart_sim(
+            &rig_path,
+            channels_path.as_deref(),
+            &topics,
+            theta,
+            cart,
+            (rate, substeps, noise, seed),
+            (param_error, param_seed),
+        )?
     };
-    let mut sim = Simulator::new(&rig, cfg, &x0)?;
+    impulses.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut impulses = std::collections::VecDeque::from(impulses);
     let period = Duration::from_secs_f64(sim.period());
 
     let shutdown = Shutdown::install()?;
@@ -171,9 +267,9 @@ fn run() -> anyhow::Result<()> {
     let command_sub = node.subscription::<RcpCommand>(&topics.command(), &stream)?;
 
     eprintln!(
-        "pendulum-sim: {} ({} links) at {rate} Hz, {}, domain {}{}",
-        rig.name,
-        n,
+        "pendulum-sim: {} ({}) at {rate} Hz, {}, domain {}{}",
+        rig_name,
+        links,
         if lockstep { "lockstep" } else { "real time" },
         env.domain_id,
         if env.localhost_only {
@@ -251,6 +347,14 @@ fn run() -> anyhow::Result<()> {
         } else {
             Time::now_wall()
         };
+        if let Sim::Rotary(r) = &mut sim {
+            while impulses.front().is_some_and(|(t, _)| *t <= r.time() + 1e-9) {
+                if let Some((t, v)) = impulses.pop_front() {
+                    eprintln!("pendulum-sim: impulse {v} rad/s on the pendulum at {t} s");
+                    r.kick(v);
+                }
+            }
+        }
         let out = sim.tick(&inbox.pending, stamp);
         inbox.pending.clear();
         if lockstep {
@@ -318,4 +422,52 @@ fn latency_values(latency: &LatencyStats, overruns: u64) -> Vec<KeyValue> {
         v.push(KeyValue::new("loop_latency_max_us", p.max));
     }
     v
+}
+
+/// The cart simulator of `--rig` (the path before rotary rigs existed, unchanged).
+fn cart_sim(
+    rig_path: &str,
+    channels_path: Option<&str>,
+    topics: &RigTopics,
+    theta: Option<String>,
+    cart: f64,
+    (rate, substeps, noise, seed): (f64, u32, f64, u64),
+    (param_error, param_seed): (f64, u64),
+) -> anyhow::Result<(Sim, String, String)> {
+    let rig = Rig::load(rig_path)?;
+    if !(0.0..0.5).contains(&param_error) {
+        bail!("--param-error {param_error}: must be in [0, 0.5)");
+    }
+    let rig = if param_error > 0.0 {
+        let mut g = pendulum_sim::rng::SplitMix64::new(param_seed);
+        let p = rig.perturbed(param_error, || g.uniform());
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("perturbed rig: {e}"))?;
+        eprintln!(
+            "pendulum-sim: plant differs from {rig_path} by up to {param_error}: {:?}",
+            p.links
+        );
+        p
+    } else {
+        rig
+    };
+    let n = rig.links.len();
+    let channels = ChannelMap::load_or_default(channels_path, n)?;
+    let angles = match theta {
+        None => vec![0.0; n],
+        Some(s) => parse_angles(&s)?,
+    };
+    let model = CartPendulum::new(&rig)?;
+    let x0 = initial_state(&model, &angles, cart)?;
+    let cfg = SimConfig {
+        rate_hz: rate,
+        substeps,
+        encoder_noise_counts: noise,
+        seed,
+        channels,
+        frame_id: topics.namespace().to_string(),
+    };
+    let sim = Simulator::new(&rig, cfg, &x0)?;
+    let name = rig.name.clone();
+    Ok((Sim::Cart(Box::new(sim)), name, format!("{n} links")))
 }
