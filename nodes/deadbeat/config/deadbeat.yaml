@@ -19,11 +19,20 @@ actuation_delay_ticks: 1   # a command acts from the tick after its sample (unit
 poles: [[-10.0, 0.0], [-10.0, 0.0], [-2.0, 3.4641016151377544], [-2.0, -3.4641016151377544]]
 input_weight: 1.0          # r on v_k^2 (N > 6)
 state_weights: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # Q on e_1..e_N (theta, alpha, theta', alpha', w, w'/omega_n)
+resolve_min_horizon: 6     # re-solve from the measured state while >= this many samples remain; then follow the plan
+resolve_tail: true         # with resolve_min_horizon 6: re-solve the last 5 samples by least squares too
 input_limit_v: 10.0        # |u_k| bound on the deadbeat input [V] (clarabel when active); null for none
 voltage_limit_v: 10.0      # clamp on the motor voltage [V]
-disturbance_threshold: 0.02  # a settled error above this starts a new episode (rad; rates /10)
+disturbance_threshold: 0.02  # a settled error above this starts a new episode [rad]
+disturbance_rate_weight_s: 0.1  # weight of the rates in that error [s]
 fall_angle_deg: 40.0       # |alpha| above this while balancing: back to swing-up
 balance: deadbeat          # deadbeat | lq (the comparison)
+observer: model            # model: rates from the controller's Kalman observer on the angles | none: the joint state's rates
+observer_accel_noise: 2.0  # rad/s^2, unmodelled acceleration std
+observer_meas_noise: 0.003 # rad, angle measurement std
+# (tests/loop.rs, the whole loop with the estimator at 30 Hz, tap of 0.5 rad/s: with the
+# estimator's own rates the deadbeat never settles (residual 139 % of the peak); with this
+# observer 6 % — 2 rad/s^2 / 3 mrad; 5 / 1e-3 gave 19 %, 1 / 1e-3 gave 8.6 %.)
 lq_q: [5.0, 50.0, 0.5, 0.5]  # LQ weights on [theta, alpha, theta', alpha'] (balance: lq)
 lq_r: 1.0                  # LQ input weight [1/V^2]
 swing_up:

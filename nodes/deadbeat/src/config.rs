@@ -50,6 +50,17 @@ pub enum BalanceMode {
     Lq,
 }
 
+/// Where the controller's state comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObserverKind {
+    /// The controller's model-based observer on the measured angles
+    /// ([`crate::observer`]).
+    Model,
+    /// The joint state as received (angles and rates).
+    None,
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -78,6 +89,14 @@ pub struct DeadbeatConfig {
     /// Diagonal of Q on the augmented error e_1…e_N (6 numbers ≥ 0; order
     /// θ, α, θ̇, α̇, w, ẇ/ωn); zeros give the minimum-norm solution.
     pub state_weights: Vec<f64>,
+    /// Shrinking horizon: the remaining horizon is re-solved from the measured
+    /// state while at least this many samples remain (clamped to 6..=N); the
+    /// last samples follow the plan of the last solve. The last few re-solves
+    /// are the ones with the highest gain on measurement noise.
+    pub resolve_min_horizon: usize,
+    /// Re-solve the tail (fewer than 6 samples left) by least squares instead
+    /// of following the plan (only where `resolve_min_horizon` ≤ 6).
+    pub resolve_tail: bool,
     /// Bound on the deadbeat input |u_k| \[V\] (solved by clarabel when
     /// active); `null` for none.
     pub input_limit_v: Option<f64>,
@@ -85,13 +104,23 @@ pub struct DeadbeatConfig {
     /// applies as well).
     pub voltage_limit_v: f64,
     /// A new deadbeat episode starts at a sample after settling when the
-    /// weighted error exceeds this (max of |Δθ|, |α| in rad, |θ̇|/10, |α̇|/10
-    /// in rad/s), > 0.
+    /// weighted error `max(|Δθ|, |α|, s·|θ̇|, s·|α̇|)` [rad] exceeds this, > 0.
     pub disturbance_threshold: f64,
+    /// s of the weighted error \[s\], ≥ 0: how much a rate error counts. The
+    /// estimated rates carry the encoder quantisation amplified by the
+    /// observer's bandwidth, so a small weight keeps noise from starting
+    /// episodes.
+    pub disturbance_rate_weight_s: f64,
     /// Balance falls back to swing-up when |α| exceeds this \[deg\], > catch angle.
     pub fall_angle_deg: f64,
     /// Balance controller after the catch.
     pub balance: BalanceMode,
+    /// State source (see [`ObserverKind`]).
+    pub observer: ObserverKind,
+    /// Observer: std of the unmodelled joint accelerations [rad/s²], > 0.
+    pub observer_accel_noise: f64,
+    /// Observer: std of the angle measurement \[rad\], > 0.
+    pub observer_meas_noise: f64,
     /// LQ weights (diagonal of Q on x = [θ, α, θ̇, α̇]) for `balance: lq`.
     pub lq_q: Vec<f64>,
     /// LQ input weight R for `balance: lq`, > 0.
@@ -112,11 +141,17 @@ impl Default for DeadbeatConfig {
             poles: paper_poles().iter().map(|p| [p.re, p.im]).collect(),
             input_weight: 1.0,
             state_weights: vec![0.0; AUG_DIM],
+            resolve_min_horizon: 6,
+            resolve_tail: true,
             input_limit_v: Some(10.0),
             voltage_limit_v: 10.0,
             disturbance_threshold: 0.02,
+            disturbance_rate_weight_s: 0.1,
             fall_angle_deg: 40.0,
             balance: BalanceMode::Deadbeat,
+            observer: ObserverKind::Model,
+            observer_accel_noise: 2.0,
+            observer_meas_noise: 3e-3,
             lq_q: vec![5.0, 50.0, 0.5, 0.5],
             lq_r: 1.0,
             swing_up: SwingUpConfig::default(),
@@ -270,6 +305,20 @@ impl DeadbeatConfig {
                 "disturbance_threshold = {}: must be > 0",
                 self.disturbance_threshold
             ));
+        }
+        if !(self.disturbance_rate_weight_s.is_finite() && self.disturbance_rate_weight_s >= 0.0) {
+            return bad(format!(
+                "disturbance_rate_weight_s = {}: must be >= 0",
+                self.disturbance_rate_weight_s
+            ));
+        }
+        for (n, v) in [
+            ("observer_accel_noise", self.observer_accel_noise),
+            ("observer_meas_noise", self.observer_meas_noise),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{n} = {v}: must be > 0"));
+            }
         }
         if self.lq_q.len() != 4 || self.lq_q.iter().any(|q| !(q.is_finite() && *q >= 0.0)) {
             return bad("lq_q: 4 finite numbers >= 0".into());

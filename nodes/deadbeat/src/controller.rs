@@ -8,6 +8,13 @@
 //! the motor voltage \[V\]. It is called once per unit sample (1 kHz by
 //! default); every T it takes a deadbeat sample.
 //!
+//! ## State
+//!
+//! With `observer: model` (default) only the measured angles of the joint
+//! state are used; the rates come from [`crate::observer::StateObserver`]
+//! (nonlinear prediction with the applied voltage, steady-state Kalman gain).
+//! With `observer: none` the joint state's rates are used as they are.
+//!
 //! ## Actuation delay
 //!
 //! The unit applies a command at the tick after the sample it answers
@@ -135,11 +142,15 @@ pub struct DeadbeatController {
     pending_setpoint: Option<f64>,
     target: Target,
     episode: Option<Episode>,
+    /// The sequence of the last solve (absolute u, V) and the position in it.
+    plan: Vec<f64>,
+    plan_pos: usize,
     pending_start: bool,
     next_sample: f64,
     filter_zoh: Option<(f64, DMatrix<f64>, DVector<f64>)>,
     /// Voltages computed but not yet applied (oldest first), `actuation_delay_ticks` long.
     in_flight: std::collections::VecDeque<f64>,
+    observer: Option<crate::observer::StateObserver>,
     stats: ControllerStats,
 }
 
@@ -159,6 +170,15 @@ impl DeadbeatController {
             pendulum_model::lqr(&a, &b, &q, &r).map_err(|e| DeadbeatError::Model(e.to_string()))?;
         let lq_k = RowDVector::from_iterator(4, lq.k.row(0).iter().copied());
         let target = aug.arm_target(0.0)?;
+        let observer = match cfg.observer {
+            crate::config::ObserverKind::Model => Some(crate::observer::StateObserver::new(
+                &model,
+                cfg.tick_s(),
+                cfg.observer_accel_noise,
+                cfg.observer_meas_noise,
+            )?),
+            crate::config::ObserverKind::None => None,
+        };
         Ok(DeadbeatController {
             weights: cfg.weights(),
             cfg,
@@ -174,10 +194,13 @@ impl DeadbeatController {
             pending_setpoint: None,
             target,
             episode: None,
+            plan: Vec::new(),
+            plan_pos: 0,
             pending_start: false,
             next_sample: 0.0,
             filter_zoh: None,
             in_flight: std::collections::VecDeque::new(),
+            observer,
             stats: ControllerStats::default(),
         })
     }
@@ -278,6 +301,11 @@ impl DeadbeatController {
         if !t.is_finite() {
             return Err(DeadbeatError::BadState(format!("time {t}: not finite")));
         }
+        // The state: the model-based observer's, from the measured angles.
+        let x = match &mut self.observer {
+            Some(o) => o.update([x[0], x[1]], t)?,
+            None => x,
+        };
         // Actuation delay: the voltage computed now acts `d` ticks later, so
         // the law is evaluated on the state predicted (nonlinear model, RK4)
         // over the voltages already on their way, at t + d·tick.
@@ -361,6 +389,16 @@ impl DeadbeatController {
         };
         let voltage = voltage.clamp(-limit, limit);
         self.last_voltage = voltage;
+        // The voltage applied from now to the next step: this one without a
+        // delay, else the oldest one in flight.
+        let applied_next = if d == 0 {
+            voltage
+        } else {
+            self.in_flight.front().copied().unwrap_or(0.0)
+        };
+        if let Some(o) = &mut self.observer {
+            o.applied(applied_next);
+        }
         if d > 0 {
             self.in_flight.push_back(voltage);
             while self.in_flight.len() > d {
@@ -398,8 +436,8 @@ impl DeadbeatController {
         (xw[0] - t[0])
             .abs()
             .max(xw[1].abs())
-            .max((xw[2] / 10.0).abs())
-            .max((xw[3] / 10.0).abs())
+            .max((xw[2] * self.cfg.disturbance_rate_weight_s).abs())
+            .max((xw[3] * self.cfg.disturbance_rate_weight_s).abs())
     }
 
     fn deadbeat_sample(&mut self, xw: &[f64; 4]) -> Result<(), DeadbeatError> {
@@ -430,18 +468,41 @@ impl DeadbeatController {
         xi[FILTER_RATE] = self.filter[1];
         let e = &xi - &self.target.xi;
         let remaining = n - ep.index;
-        let result = if remaining >= AUG_DIM {
+        // Re-solve from the measured state while at least `resolve_min` samples
+        // remain (the first sample always solves); below that follow the plan
+        // of the last solve (or, with `resolve_tail`, re-solve the tail by
+        // least squares).
+        let resolve_min = self.cfg.resolve_min_horizon.clamp(AUG_DIM, n);
+        let result = if remaining >= resolve_min || ep.index == 0 || self.plan.is_empty() {
             self.stats.solves += 1;
-            self.aug.solve(
-                &e,
-                remaining,
-                self.target.u_ss,
-                &self.weights,
-                self.cfg.input_limit_v,
-            )
-        } else {
+            self.aug
+                .solve(
+                    &e,
+                    remaining,
+                    self.target.u_ss,
+                    &self.weights,
+                    self.cfg.input_limit_v,
+                )
+                .inspect(|seq| {
+                    self.plan = seq.u.clone();
+                    self.plan_pos = 0;
+                })
+        } else if self.cfg.resolve_tail && remaining < AUG_DIM {
             self.stats.tail_solves += 1;
             self.aug.solve_tail(&e, remaining, self.target.u_ss)
+        } else {
+            self.plan_pos += 1;
+            Ok(crate::design::Sequence {
+                u: vec![self
+                    .plan
+                    .get(self.plan_pos)
+                    .copied()
+                    .unwrap_or(self.target.u_ss)],
+                u_ss: self.target.u_ss,
+                terminal_error: f64::NAN,
+                bounded: false,
+                exact: false,
+            })
         };
         match result {
             Ok(seq) => {

@@ -17,6 +17,8 @@
 //!   Åström–Furuta energy swing-up, as pure logic
 //!   ([`controller::DeadbeatController::step`]: joint state and time in, motor
 //!   voltage out) — and an LQ balance mode on the same plant for comparison.
+//! * [`observer`]: the controller's model-based state observer (rates from
+//!   the measured angles and the applied voltage).
 //! * [`config`]: the YAML configuration of the `pendulum-deadbeat` node.
 //! * [`report`]: figures of merit of a recorded scenario (`pendulum-deadbeat-report`).
 //!
@@ -58,6 +60,7 @@ pub mod config;
 pub mod controller;
 pub mod design;
 pub mod expm;
+pub mod observer;
 pub mod report;
 
 pub use config::DeadbeatConfig;

@@ -1,5 +1,7 @@
 //! The controller in lockstep with the nonlinear rotary model (issue 6, "on
-//! the nonlinear simulated rig"), one process, no DDS: true state measured,
+//! the nonlinear simulated rig"), one process, no DDS: the true state is
+//! measured (the default config then uses only its angles: rates from the
+//! controller's observer),
 //! 1 kHz unit tick, the voltage held over each tick and applied one tick
 //! after its sample (as the unit does), RK4 with 10 substeps.
 use pendulum_deadbeat::config::{BalanceMode, DeadbeatConfig};
