@@ -6,9 +6,10 @@
 # N*T = 0.8 s; the smoothing element omega_n = 20 rad/s, zeta = 0.9 is a little
 # faster than the pre-stabilised plant's fastest poles (-10) and slow enough
 # against T (omega_n*T = 1) to smooth the steps of u. Measured in lockstep with
-# the nonlinear model (tests/lockstep.rs), from alpha = 0.05 rad: N = 8 leaves
-# 7e-2 rad at N*T (the aggressive sequence swings far into the nonlinearity),
-# N = 12 leaves 2.7e-3, N = 16 leaves 5.5e-4 (1 %) with at most 0.7 V.
+# the nonlinear model (the harness of tests/lockstep.rs: true angles, this
+# config otherwise), from alpha = 0.05 rad at rest: max(|alpha|, |theta|) after
+# N*T is 4.3e-3 rad for N = 8 (|V| <= 2.4 V; the shorter sequence swings further
+# into the nonlinearity), 1.1e-3 for N = 12 (0.9 V), 1.4e-4 for N = 16 (0.6 V).
 horizon: 16                # N samples to settle (>= n+2 = 6; 6 is the unique minimum-time solution)
 period_s: 0.05             # T, deadbeat sample period [s]; a whole number of unit ticks
 omega_n: 20.0              # smoothing element natural frequency [rad/s]

@@ -43,7 +43,7 @@
 //! The paper gives no ωn, ζ or T. The defaults (see [`config::DeadbeatConfig`])
 //! are T = 50 ms (a multiple of the unit's 1 ms tick), ωn = 20 rad/s,
 //! ζ = 0.9, N = 16: a pendulum disturbance of ~3° settles in N·T = 0.8 s to
-//! about 1 % on the nonlinear model, at under 1 V; shorter horizons swing the
+//! under 1 % on the nonlinear model, at under 1 V; shorter horizons swing the
 //! pendulum further into its nonlinearity (measured figures in
 //! `config/deadbeat.yaml`).
 //!
