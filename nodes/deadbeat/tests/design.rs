@@ -369,3 +369,87 @@ fn bad_input_is_an_error() {
     let s = aug.solve(&DVector::zeros(6), 8, 0.0, &w, None).unwrap();
     assert!(s.u.iter().all(|u| *u == 0.0));
 }
+
+/// The digital design (K applied once per 1 ms tick, V held): an independent
+/// simulation — classic RK4 at 20 steps per tick of the linear plant and the
+/// filter, with V = −K x_k + w_k held over each tick — of the N = 8 sequence
+/// stays below 1e-9·‖e0‖ at every RK4 step from N·T on (0.05 ms resolution).
+#[test]
+fn digital_design_checked_by_rk4_between_ticks() {
+    let (a, b) = plant();
+    let mut aug = Augmented::new_digital(&a, &b, &params(0.05), 1e-3).unwrap();
+    let n = 8;
+    let e = e0();
+    let s = aug.solve(&e, n, 0.0, &Weights::default(), None).unwrap();
+    let (wn, z) = (aug.params.omega_n, aug.params.zeta);
+    // ẋ = A x + B V (V held), ẇ = ωn r, ṙ = ωn(u − w) − 2ζωn r (r = ẇ/ωn).
+    let f = |x: &DVector<f64>, v: f64, u: f64| -> DVector<f64> {
+        let mut d = DVector::zeros(6);
+        let xp = x.rows(0, 4).into_owned();
+        let dp = &a * &xp + b.column(0) * v;
+        d.rows_mut(0, 4).copy_from(&dp);
+        d[4] = wn * x[5];
+        d[5] = wn * (u - x[4]) - 2.0 * z * wn * x[5];
+        d
+    };
+    let mut x = e.clone();
+    let h = 1e-3 / 20.0;
+    let mut worst: f64 = 0.0;
+    for tick in 0..(n + 4) * 50 {
+        let k = tick / 50;
+        let u = s.u.get(k).copied().unwrap_or(0.0);
+        let v = -(aug.k.columns(0, 4) * x.rows(0, 4))[0] + x[4];
+        for _ in 0..20 {
+            let k1 = f(&x, v, u);
+            let k2 = f(&(&x + &k1 * (0.5 * h)), v, u);
+            let k3 = f(&(&x + &k2 * (0.5 * h)), v, u);
+            let k4 = f(&(&x + &k3 * h), v, u);
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+            if tick >= n * 50 {
+                worst = worst.max(x.norm() / e.norm());
+            }
+        }
+    }
+    println!("digital design, RK4 check, N={n}: max ‖e(t)‖/‖e0‖ for t ≥ NT: {worst:.2e}");
+    assert!(worst < 1e-9, "{worst:e}");
+}
+
+/// N > n+2 with state weights: the KKT solution meets the terminal condition
+/// and its weighted cost is no larger than that of the minimum-norm sequence
+/// (which is feasible for the same problem), evaluated independently by
+/// simulating e_k.
+#[test]
+fn weighted_solution_is_optimal_among_feasible_ones() {
+    let (a, b) = plant();
+    let mut aug = Augmented::new_digital(&a, &b, &params(0.05), 1e-3).unwrap();
+    let e = e0();
+    let w = Weights {
+        q: vec![10.0, 100.0, 1.0, 1.0, 0.1, 0.1],
+        r: 0.5,
+    };
+    let cost = |aug: &Augmented, u: &[f64]| -> (f64, f64) {
+        let mut x = e.clone();
+        let mut c = 0.0;
+        for &uk in u {
+            x = &aug.phi * &x + &aug.gamma * uk;
+            c += 0.5
+                * (x.iter().zip(&w.q).map(|(xi, qi)| qi * xi * xi).sum::<f64>() + w.r * uk * uk);
+        }
+        (c, x.norm())
+    };
+    for n in [8usize, 12, 20] {
+        let weighted = aug.solve(&e, n, 0.0, &w, None).unwrap();
+        let plain = aug.solve(&e, n, 0.0, &Weights::default(), None).unwrap();
+        let (cw, tw) = cost(&aug, &weighted.u);
+        let (cp, tp) = cost(&aug, &plain.u);
+        assert!(
+            tw < 1e-9 * e.norm() && tp < 1e-9 * e.norm(),
+            "terminal {tw:e} {tp:e}"
+        );
+        assert!(
+            cw <= cp * (1.0 + 1e-9),
+            "N={n}: weighted {cw} > min-norm {cp}"
+        );
+        println!("N={n}: weighted cost {cw:.4e} vs min-norm sequence's {cp:.4e}");
+    }
+}
