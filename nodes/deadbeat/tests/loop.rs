@@ -29,9 +29,33 @@ pub fn run_loop(
     events: &[(f64, Event)],
     use_truth: bool,
 ) -> LoopRun {
+    run_loop_with_plant(
+        cfg,
+        bandwidth_hz,
+        x0,
+        seconds,
+        balance_from_start,
+        events,
+        use_truth,
+        RotaryRig::qube2(),
+    )
+}
+
+/// As [`run_loop`] with a simulated plant that differs from the controller's rig file.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_with_plant(
+    cfg: DeadbeatConfig,
+    bandwidth_hz: f64,
+    x0: [f64; 4],
+    seconds: f64,
+    balance_from_start: bool,
+    events: &[(f64, Event)],
+    use_truth: bool,
+    plant: RotaryRig,
+) -> LoopRun {
     let rig = RotaryRig::qube2();
     let map = RotaryChannelMap::default();
-    let mut sim = RotarySimulator::new(&rig, RotarySimConfig::default(), x0).unwrap();
+    let mut sim = RotarySimulator::new(&plant, RotarySimConfig::default(), x0).unwrap();
     let ecfg = EstimatorConfig {
         bandwidth_hz,
         ..EstimatorConfig::default()
@@ -174,4 +198,61 @@ fn swing_up_through_the_loop() {
     assert!(catch.is_some_and(|t| t < 5.0));
     assert_eq!(r.stats.falls, 0);
     assert!(tail < 0.02);
+}
+
+/// Model error: the simulated plant differs from the controller's rig file —
+/// the course file's pendulum damping (10×), or ±10 % pendulum mass and arm
+/// inertia. Balancing with the tap and the step through the whole loop;
+/// reported, and asserted only not to fall.
+#[test]
+fn model_error_is_tolerated() {
+    let mut cases: Vec<(&str, RotaryRig)> = vec![];
+    let mut r = RotaryRig::qube2();
+    r.pendulum.damping = 5e-4;
+    cases.push(("D_p = 5e-4 (course file)", r));
+    for f in [0.9, 1.1] {
+        let mut r = RotaryRig::qube2();
+        r.pendulum.mass *= f;
+        r.pendulum.inertia *= f;
+        r.arm.inertia *= f;
+        cases.push((
+            if f < 1.0 {
+                "pendulum mass, inertias -10 %"
+            } else {
+                "pendulum mass, inertias +10 %"
+            },
+            r,
+        ));
+    }
+    for (name, plant) in cases {
+        for balance in [BalanceMode::Deadbeat, BalanceMode::Lq] {
+            let lr = run_loop_with_plant(
+                DeadbeatConfig {
+                    balance,
+                    ..DeadbeatConfig::default()
+                },
+                30.0,
+                [0.0; 4],
+                6.0,
+                true,
+                &[(1.0, Event::Kick(0.5)), (3.0, Event::Setpoint(0.5))],
+                false,
+                plant.clone(),
+            );
+            let peak = max_abs(lr.x[1000..3000].iter().map(|x| x[1]));
+            let resid = max_abs(
+                lr.x[1900..3000]
+                    .iter()
+                    .map(|x| wrap_angle(x[1]).abs().max(x[0].abs())),
+            );
+            let step_resid = max_abs(lr.x[4000..6000].iter().map(|x| x[0] - 0.5));
+            println!(
+            "model error {name}, {balance:?}: tap peak {peak:.4} rad, residual over [1.9, 3) s {resid:.2e} rad ({:.1} %), \
+             arm step residual over [4, 6) s {step_resid:.2e} rad; {:?}",
+            100.0 * resid / peak,
+            lr.stats
+        );
+            assert_eq!(lr.stats.falls, 0, "{name}");
+        }
+    }
 }
