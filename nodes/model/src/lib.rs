@@ -36,6 +36,9 @@
 //! * [`integrate`]: fixed-step RK4 and adaptive Dormand–Prince 5(4).
 //! * [`interp`]: a collocation plan between its points, as its scheme interpolates it.
 //! * [`mod@lqr`]: continuous algebraic Riccati equation and LQR gain.
+//! * [`rotary`]: the rotary (Furuta) pendulum with a DC motor (paper 2), its
+//!   rig file ([`rotary::RotaryRig`], `rigs/rotary-qube2.yaml`), energy and
+//!   linearisation.
 
 #![warn(missing_docs)]
 
@@ -45,6 +48,7 @@ pub mod integrate;
 pub mod interp;
 pub mod lqr;
 pub mod rig;
+pub mod rotary;
 
 pub use ad::{Dual2, Scalar};
 pub use chain::{AccelDerivatives, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS};
@@ -55,3 +59,4 @@ pub use integrate::{
 pub use interp::Scheme;
 pub use lqr::{care, care_residual, lqr, CareSolution, LqrError, LqrGain};
 pub use rig::{CartLimits, LinkParams, Rig, RigError, Sensors, MAX_LINKS};
+pub use rotary::{RotaryError, RotaryPendulum, RotaryRig};
