@@ -2,8 +2,8 @@
 //! (double pendulum with a visible joint-2 friction, 0.5 counts of noise, start 20 % off): the
 //! normalised errors z = ln(estimate / truth) / (relative standard error) must have an RMS
 //! near 1 for every parameter (accepted: 0.4..2, i.e. a factor of 2 either way with 8 samples).
-//! About 10 s of release-mode CPU, so it is `#[ignore]`d in the normal run:
-//! `cargo test --release -p pendulum_identify --test calibration -- --ignored --nocapture`.
+//! About 10 s of release-mode CPU; alone, with the figures:
+//! `cargo test --release -p pendulum_identify --test calibration -- --nocapture`.
 
 mod common;
 
@@ -13,7 +13,6 @@ use pendulum_model::{rig::builtin, Rig};
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
 #[test]
-#[ignore]
 fn standard_errors_are_calibrated() {
     let mut truth = Rig::from_yaml_str(builtin::DOUBLE).unwrap();
     truth.links[1].friction = 3e-4;
