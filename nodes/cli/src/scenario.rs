@@ -73,7 +73,10 @@ pub struct SwingupOutcome {
 pub fn run(r: &SwingupRun) -> anyhow::Result<SwingupOutcome> {
     let n = r.model.links.len();
     let map = ChannelMap::for_links(n);
-    let reference = Reference::from_plan(&r.plan, None)?;
+    // x* as the plan's collocation scheme interpolates it, with the model the plan was
+    // made for (what pendulum-controller does).
+    let reference = Reference::from_plan(&r.plan, None)?
+        .with_model(&pendulum_model::CartPendulum::new(&r.model)?)?;
     let mut x0 = reference.at(0.0).x;
     for (i, e) in r.start_error.iter().enumerate().take(n) {
         x0[1 + i] += e;

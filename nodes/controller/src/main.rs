@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use pendulum_controller::two_dof::{Mode, Reference, TwoDof, TwoDofLimits, TwoDofOutput};
 use pendulum_controller::{command, ControlOutput, LqBalance, LqConfig, LqWeights, SampleIndex};
-use pendulum_model::{rig, Equilibrium, Rig};
+use pendulum_model::{rig, CartPendulum, Equilibrium, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{
     ControllerStatus, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Plan,
@@ -72,6 +72,8 @@ struct Swingup {
     ctrl: Option<TwoDof>,
     limits: TwoDofLimits,
     rig_hash: String,
+    /// The rig's model: x*(τ) is interpolated with its dynamics ([`Reference::with_model`]).
+    model: CartPendulum,
     autostart: Option<bool>,
     start_after: Duration,
     plan_at: Option<Instant>,
@@ -106,7 +108,8 @@ impl Swingup {
             eprintln!("pendulum-controller: a new plan arrived while running; ignored");
             return;
         }
-        match Reference::from_plan(p, Some(&self.rig_hash)) {
+        match Reference::from_plan(p, Some(&self.rig_hash)).and_then(|r| r.with_model(&self.model))
+        {
             Ok(r) => {
                 eprintln!(
                     "pendulum-controller: plan {} -> {} accepted: T = {:.3} s, {} points",
@@ -286,6 +289,7 @@ fn run() -> anyhow::Result<()> {
                 ctrl: None,
                 limits,
                 rig_hash: rig::text_hash(&rig_text),
+                model: CartPendulum::new(&rig).context("model of the rig")?,
                 autostart,
                 start_after: Duration::from_secs_f64(start_after.max(0.0)),
                 plan_at: None,

@@ -20,6 +20,7 @@
 //! tracking error ‖x − x*‖ (angles only, wrapped) exceeds `max_tracking_error` while tracking,
 //! when a joint leaves `max_balance_angle` of the target in balance, or on [`TwoDof::stop`].
 
+use pendulum_model::{CartPendulum, Scheme};
 use pendulum_msgs::{JointState, Plan};
 
 /// Errors of building a reference or stepping the controller.
@@ -53,7 +54,13 @@ pub struct Reference {
     gains: Vec<f64>,
     final_gain: Vec<f64>,
     interpolation: Interpolation,
+    /// With [`Reference::with_model`]: the points' states and f(x_j, u_j) as rows, for the
+    /// scheme's own state interpolant (cubic Hermite for Hermite–Simpson).
+    cubic: Option<Rows>,
 }
+
+/// Plan states and their derivatives f(x_j, u_j), one row per point.
+type Rows = (Vec<Vec<f64>>, Vec<Vec<f64>>);
 
 /// The reference at one instant.
 #[derive(Debug, Clone, PartialEq)]
@@ -125,7 +132,37 @@ impl Reference {
             gains,
             final_gain,
             interpolation,
+            cubic: None,
         })
+    }
+
+    /// The same reference with x*(τ) interpolated as the plan's collocation scheme does
+    /// (`pendulum_model::interp`: cubic Hermite through the knot states and ẋ = f(x, u) of
+    /// `model` for Hermite–Simpson, the quadratic for trapezoidal) instead of linearly.
+    /// `model` must be the rig the plan was made for. Refused if the model does not fit the
+    /// plan's state dimension or gives a non-finite derivative.
+    pub fn with_model(mut self, model: &CartPendulum) -> Result<Self, TwoDofError> {
+        if model.state_dim() != self.n {
+            return Err(TwoDofError::BadPlan(format!(
+                "the model has {} states, the plan {}",
+                model.state_dim(),
+                self.n
+            )));
+        }
+        let rows: Vec<Vec<f64>> = self.states.chunks(self.n).map(|r| r.to_vec()).collect();
+        let mut derivs = Vec::with_capacity(rows.len());
+        for (x, &u) in rows.iter().zip(&self.inputs) {
+            let mut f = vec![0.0; self.n];
+            model
+                .derivative_into(x, u, &mut f)
+                .map_err(|e| TwoDofError::BadPlan(format!("model: {e}")))?;
+            if f.iter().any(|v| !v.is_finite()) {
+                return Err(TwoDofError::BadPlan("non-finite model derivative".into()));
+            }
+            derivs.push(f);
+        }
+        self.cubic = Some((rows, derivs));
+        Ok(self)
     }
 
     /// The reference of a `pendulum_msgs/Plan`, refused unless it is usable (converged,
@@ -188,8 +225,9 @@ impl Reference {
         &self.final_gain
     }
 
-    /// The reference at plan time `tau` [s], clamped to [0, T]. x* and K are interpolated
-    /// linearly; u* as the scheme assumed.
+    /// The reference at plan time `tau` [s], clamped to [0, T]. K is interpolated linearly,
+    /// u* as the scheme assumed, x* linearly or (after [`Self::with_model`]) as the scheme
+    /// assumed.
     pub fn at(&self, tau: f64) -> RefPoint {
         let t = tau.clamp(0.0, self.duration());
         let p = self.times.len();
@@ -202,7 +240,18 @@ impl Reference {
         let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
         let n = self.n;
         let lerp = |v: &[f64], j: usize| v[i * n + j] * (1.0 - s) + v[(i + 1) * n + j] * s;
-        let x = (0..n).map(|j| lerp(&self.states, j)).collect();
+        let x = match &self.cubic {
+            Some((rows, derivs)) => {
+                let scheme = match self.interpolation {
+                    Interpolation::Linear => Scheme::Trapezoidal,
+                    Interpolation::QuadraticMidpoints => Scheme::HermiteSimpson,
+                };
+                let mut x = vec![0.0; n];
+                scheme.state_into(&self.times, rows, derivs, t, &mut x);
+                x
+            }
+            None => (0..n).map(|j| lerp(&self.states, j)).collect(),
+        };
         let k = (0..n).map(|j| lerp(&self.gains, j)).collect();
         let u = match self.interpolation {
             Interpolation::Linear => self.inputs[i] * (1.0 - s) + self.inputs[i + 1] * s,
