@@ -829,3 +829,81 @@ mod tests {
         assert_eq!(c.mode(), Mode::TwoDof);
     }
 }
+
+#[cfg(test)]
+mod cubic_tests {
+    use super::*;
+    use pendulum_model::{dopri5, rig::builtin, Dopri5Options, Rig};
+
+    /// With the model, x*(τ) between plan points follows the dynamics to the scheme's
+    /// order: on a single-pendulum trajectory integrated exactly (Dormand–Prince, u = 2 m/s²
+    /// constant) and sampled every 20 ms as a Hermite–Simpson plan, the cubic interpolant
+    /// is far closer to the true state at the quarter points than the linear one, and both
+    /// are exact at the points. A model of another size is refused.
+    #[test]
+    fn cubic_interpolant_follows_the_dynamics() {
+        let rig = Rig::from_yaml_str(builtin::SINGLE).unwrap();
+        let model = CartPendulum::new(&rig).unwrap();
+        let n = model.state_dim();
+        let opts = Dopri5Options {
+            rtol: 1e-12,
+            atol: 1e-12,
+            ..Default::default()
+        };
+        let x0 = nalgebra::DVector::from_vec(vec![0.0, 0.3, 0.0, 0.0, 0.0]);
+        let truth = |t: f64| {
+            if t == 0.0 {
+                return x0.clone();
+            }
+            dopri5(
+                |_, x: &nalgebra::DVector<f64>| model.derivative(x, 2.0),
+                0.0,
+                &x0,
+                t,
+                &opts,
+            )
+            .unwrap()
+            .0
+        };
+        let p = 21;
+        let times: Vec<f64> = (0..p).map(|j| j as f64 * 0.01).collect();
+        let states: Vec<f64> = times
+            .iter()
+            .flat_map(|&t| truth(t).iter().copied().collect::<Vec<_>>())
+            .collect();
+        let linear = Reference::new(
+            times.clone(),
+            states,
+            vec![2.0; p],
+            vec![0.0; p * n],
+            vec![0.0; n],
+            n,
+            Interpolation::QuadraticMidpoints,
+        )
+        .unwrap();
+        let cubic = linear.clone().with_model(&model).unwrap();
+        let (mut worst_lin, mut worst_cub) = (0.0f64, 0.0f64);
+        for k in 0..40 {
+            let t = 0.005 * k as f64 + 0.0025;
+            let x = truth(t);
+            let (a, b) = (linear.at(t).x, cubic.at(t).x);
+            for i in 0..n {
+                worst_lin = worst_lin.max((a[i] - x[i]).abs());
+                worst_cub = worst_cub.max((b[i] - x[i]).abs());
+            }
+        }
+        println!("worst error between points: linear {worst_lin:.2e}, cubic {worst_cub:.2e}");
+        assert!(worst_cub < 1e-5, "{worst_cub:e}");
+        assert!(
+            worst_cub < worst_lin / 100.0,
+            "{worst_cub:e} vs {worst_lin:e}"
+        );
+        for (j, &t) in times.iter().enumerate().step_by(2) {
+            let x = cubic.at(t).x;
+            let want = truth(t);
+            assert!((0..n).all(|i| (x[i] - want[i]).abs() < 1e-12), "knot {j}");
+        }
+        let double = CartPendulum::new(&Rig::from_yaml_str(builtin::DOUBLE).unwrap()).unwrap();
+        assert!(linear.with_model(&double).is_err());
+    }
+}
