@@ -594,6 +594,7 @@ fn swingup_check(
             balance_s: 10.0,
             tolerance_deg: 2.0,
             rate_hz: 1000.0,
+            balance_gain: None,
         };
         let o = crate::scenario::run(&r)?;
         println!(

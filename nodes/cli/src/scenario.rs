@@ -37,6 +37,8 @@ pub struct SwingupRun {
     pub tolerance_deg: f64,
     /// Sample rate [Hz].
     pub rate_hz: f64,
+    /// Balance gain after T instead of the plan's final gain (2N+3), if set.
+    pub balance_gain: Option<Vec<f64>>,
 }
 
 /// What happened.
@@ -65,6 +67,8 @@ pub struct SwingupOutcome {
     pub tracking_max_deg: Vec<f64>,
     /// First plan time at which an angle was more than 10° off the plan [s], if any.
     pub divergence_time_s: Option<f64>,
+    /// RMS of u over the balance window (after T) [m/s²].
+    pub u_rms_after_t: f64,
     /// Simulated seconds.
     pub sim_seconds: f64,
 }
@@ -117,8 +121,15 @@ pub fn run(r: &SwingupRun) -> anyhow::Result<SwingupOutcome> {
         tracking_rms_deg: vec![0.0; n],
         tracking_max_deg: vec![0.0; n],
         divergence_time_s: None,
+        u_rms_after_t: 0.0,
         sim_seconds: 0.0,
     };
+    if let Some(k) = &r.balance_gain {
+        if !ctrl.set_balance_gain(k.clone()) {
+            anyhow::bail!("balance gain of {} entries refused", k.len());
+        }
+    }
+    let mut after = 0usize;
     let mut tracked = 0usize;
     let mut ever_left_rail = false;
     for k in 0..steps {
@@ -160,6 +171,8 @@ pub fn run(r: &SwingupRun) -> anyhow::Result<SwingupOutcome> {
             tracked += 1;
         }
         if t >= t_plan {
+            out.u_rms_after_t += o.u * o.u;
+            after += 1;
             for i in 0..n {
                 let e = wrap_deg(p[1 + i] - target[1 + i]).abs();
                 out.max_error_after_t_deg[i] = out.max_error_after_t_deg[i].max(e);
@@ -169,6 +182,7 @@ pub fn run(r: &SwingupRun) -> anyhow::Result<SwingupOutcome> {
     for v in &mut out.tracking_rms_deg {
         *v = (*v / tracked.max(1) as f64).sqrt();
     }
+    out.u_rms_after_t = (out.u_rms_after_t / after.max(1) as f64).sqrt();
     out.sim_seconds = sim.time();
     out.final_mode = ctrl.mode().name().into();
     out.reason = ctrl.reason().into();

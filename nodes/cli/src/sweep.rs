@@ -19,12 +19,14 @@ use crate::CliError;
 pub const USAGE: &str = "\
   pendulum sweep --rig FILE --plan PLAN.json [--runs N] [--seed S] [--param-error F]
                  [--angle-error-deg D] [--noise COUNTS] [--feedforward] [--filter kinematic|ekf]
-                 [--balance S] [--tolerance-deg D] [--json OUT]
+                 [--balance S] [--tolerance-deg D] [--balance-r R] [--json OUT]
       N lockstep swing-ups (default 200) of the plan (from `pendulum plan --out`) on plants whose
       masses, lengths, centres of mass and inertias are each off by a uniform +-F (default 0.05),
       start angles off by +-D deg (default 1), encoder noise COUNTS std (default 1); success =
       every link within the tolerance (default 2 deg) of the target for S s after T (default
-      10) and the cart inside the rail; prints the success rate and the real-time factor";
+      10) and the cart inside the rail; balance after T with the LQR of R = --balance-r
+      (default 1, as pendulum-controller; 0: the plan's final gain); prints the success rate,
+      the mean RMS of u after T and the real-time factor";
 
 /// Loads a plan file (`pendulum plan --out`) as the message the controller takes.
 pub fn load_plan(path: &str) -> anyhow::Result<(PlanFile, Plan)> {
@@ -48,6 +50,8 @@ struct Report {
     sim_seconds: f64,
     wall_seconds: f64,
     real_time_factor: f64,
+    /// Mean over the runs of the RMS of u after T [m/s²].
+    mean_u_rms_after_t: f64,
     failures: Vec<(usize, SwingupOutcome)>,
 }
 
@@ -67,6 +71,9 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         .map_err(CliError::from)?;
     let balance: f64 = a.get("balance", 10.0)?;
     let tol: f64 = a.get("tolerance-deg", 2.0)?;
+    // As pendulum-controller: balance after T with its LQR (R = 1), 0 = the plan's gain.
+    let balance_r: f64 = a.get("balance-r", 1.0)?;
+    let balance_r = (balance_r > 0.0).then_some(balance_r);
     let json = a.opt("json");
     a.finish()?;
     if !(0.0..0.5).contains(&f)
@@ -85,8 +92,20 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let (_, plan) = load_plan(&plan_path)?;
     let mut rng = SplitMix64::new(seed);
     let n = rig.links.len();
+    // The controller's own LQR at the target with R = --balance-r (its default Q).
+    let balance_gain = match balance_r {
+        None => None,
+        Some(r) => {
+            let mut cfg = pendulum_controller::LqConfig::upright(n);
+            cfg.equilibrium = pendulum_model::Equilibrium::parse_for(&plan.to_equilibrium, n)
+                .map_err(anyhow::Error::from)?;
+            cfg.weights.r = r;
+            let lq = pendulum_controller::LqBalance::new(&rig, cfg).map_err(anyhow::Error::from)?;
+            Some(lq.gain().to_vec())
+        }
+    };
     let start = Instant::now();
-    let (mut ok, mut sim_s) = (0usize, 0.0);
+    let (mut ok, mut sim_s, mut u_rms_sum) = (0usize, 0.0, 0.0);
     let mut failures = vec![];
     for i in 0..runs {
         let plant = rig.perturbed(f, || rng.uniform());
@@ -105,9 +124,11 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
             balance_s: balance,
             tolerance_deg: tol,
             rate_hz: 1000.0,
+            balance_gain: balance_gain.clone(),
         };
         let o = scenario::run(&r)?;
         sim_s += o.sim_seconds;
+        u_rms_sum += o.u_rms_after_t;
         if o.success {
             ok += 1;
         } else {
@@ -129,6 +150,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         sim_seconds: sim_s,
         wall_seconds: wall,
         real_time_factor: sim_s / wall,
+        mean_u_rms_after_t: u_rms_sum / runs as f64,
         failures,
     };
     println!(
@@ -139,6 +161,10 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         sim_s,
         wall,
         report.real_time_factor
+    );
+    println!(
+        "  u RMS after T, mean over the runs: {:.2} m/s^2",
+        report.mean_u_rms_after_t
     );
     for (i, o) in report.failures.iter().take(10) {
         println!(

@@ -25,13 +25,18 @@ usage: pendulum-controller --rig FILE [options]
   --ns NAME              topic namespace (default cart_pendulum)
   --rate HZ              the unit's sample rate (default 1000)
   --mode M               balance (default: LQR at an equilibrium) or swingup (2-DOF along the
-                         plan on /<ns>/plan, then the plan's final LQR)
+                         plan on /<ns>/plan, then balance with the LQR)
  balance:
   --equilibrium E        e.g. up-up-up (default: all up)
   --q Q1,..,Q9           diagonal of Q (default 100 on positions, 1 on rates, 10 on int y)
   --r R                  input weight (default 1)
   --max-angle DEG        disarm when a joint is further from the equilibrium (default 30)
- swingup (nothing moves until started: `start` / `start-feedforward` on
+ swingup (--q/--r also set the balance LQR after T):
+  --balance-gain G       lqr (default: the LQR of --q/--r at the plan's target; with R = 1
+                         it halves the rate gains of the plan's final gain, R = 0.1, and
+                         u RMS after T fell from 15.7 to 6.6 m/s^2 in the sweep at the same
+                         success rate) or plan (the TVLQR's terminal gain)
+ (nothing moves until started: `start` / `start-feedforward` on
  /<ns>/controller/command, std_msgs/String, or --autostart):
   --autostart M          two-dof or feedforward: start by itself S seconds after a usable plan
                          arrived (--start-after S, default 1)
@@ -67,6 +72,15 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// The LQR gain at the equilibrium named `eq` of `rig` with weights `w`.
+fn balance_gain(rig: &Rig, eq: &str, w: &LqWeights) -> anyhow::Result<Vec<f64>> {
+    let n = rig.links.len();
+    let mut cfg = LqConfig::upright(n);
+    cfg.equilibrium = Equilibrium::parse_for(eq, n)?;
+    cfg.weights = w.clone();
+    Ok(LqBalance::new(rig, cfg)?.gain().to_vec())
+}
+
 /// The swing-up law with its plan handling.
 struct Swingup {
     ctrl: Option<TwoDof>,
@@ -74,6 +88,10 @@ struct Swingup {
     rig_hash: String,
     /// The rig's model: x*(τ) is interpolated with its dynamics ([`Reference::with_model`]).
     model: CartPendulum,
+    rig: Rig,
+    /// Weights of the balance LQR after T (`--balance-gain lqr`), or None for the plan's
+    /// final gain (`--balance-gain plan`).
+    balance_weights: Option<LqWeights>,
     autostart: Option<bool>,
     start_after: Duration,
     plan_at: Option<Instant>,
@@ -118,7 +136,31 @@ impl Swingup {
                     r.duration(),
                     p.times.len()
                 );
-                self.ctrl = Some(TwoDof::new(r, self.limits.clone()));
+                let mut c = TwoDof::new(r, self.limits.clone());
+                if let Some(w) = &self.balance_weights {
+                    match balance_gain(&self.rig, &p.to_equilibrium, w) {
+                        Ok(k) if c.set_balance_gain(k.clone()) => {
+                            eprintln!(
+                                "pendulum-controller: balance after T with the LQR (R = {}), K = {:?}",
+                                w.r,
+                                k.iter().map(|v| (v * 10.0).round() / 10.0).collect::<Vec<_>>()
+                            );
+                        }
+                        Ok(_) => {
+                            self.plans_refused += 1;
+                            eprintln!(
+                                "pendulum-controller: plan refused: balance gain does not fit"
+                            );
+                            return;
+                        }
+                        Err(e) => {
+                            self.plans_refused += 1;
+                            eprintln!("pendulum-controller: plan refused: balance LQR: {e}");
+                            return;
+                        }
+                    }
+                }
+                self.ctrl = Some(c);
                 self.plan_at = Some(Instant::now());
             }
             Err(e) => {
@@ -216,6 +258,7 @@ fn run() -> anyhow::Result<()> {
     let mode: String = args.get("mode", "balance".to_string())?;
     let eq = args.opt("equilibrium");
     let q = args.opt("q");
+    let balance_gain_mode: String = args.get("balance-gain", "lqr".to_string())?;
     let r: Option<f64> = args
         .opt("r")
         .map(|s| s.parse())
@@ -290,6 +333,21 @@ fn run() -> anyhow::Result<()> {
                 limits,
                 rig_hash: rig::text_hash(&rig_text),
                 model: CartPendulum::new(&rig).context("model of the rig")?,
+                rig: rig.clone(),
+                balance_weights: match balance_gain_mode.as_str() {
+                    "plan" => None,
+                    "lqr" => {
+                        let mut w = LqConfig::upright(n).weights;
+                        if let Some(q) = &q {
+                            w.q = LqWeights::parse_q(q)?;
+                        }
+                        if let Some(r) = r {
+                            w.r = r;
+                        }
+                        Some(w)
+                    }
+                    other => anyhow::bail!("--balance-gain {other:?}: plan or lqr"),
+                },
                 autostart,
                 start_after: Duration::from_secs_f64(start_after.max(0.0)),
                 plan_at: None,

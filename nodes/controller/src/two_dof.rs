@@ -367,6 +367,8 @@ pub struct TwoDof {
     reason: String,
     /// The safe stop reached rest and turned the outputs off: they stay off until reset.
     stopped: bool,
+    /// Gain of the balance after T, if not the plan's final gain.
+    balance_gain: Option<Vec<f64>>,
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -389,7 +391,20 @@ impl TwoDof {
             int_y: 0.0,
             reason: "started idle".into(),
             stopped: false,
+            balance_gain: None,
         }
+    }
+
+    /// Balances after T with `k` (1×(2N+3), u = −k(x − x_target)) instead of the plan's
+    /// final gain (the TVLQR's terminal LQR): e.g. a softer LQR with a larger R, so that the
+    /// balance does not amplify the estimator's noise as much. Refused (false) if its length
+    /// is not 2N+3 or it is not finite.
+    pub fn set_balance_gain(&mut self, k: Vec<f64>) -> bool {
+        if k.len() != self.reference.state_dim() || k.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.balance_gain = Some(k);
+        true
     }
 
     /// The reference being tracked.
@@ -532,7 +547,11 @@ impl TwoDof {
                     (self.brake(&x), true)
                 } else {
                     let mut u = 0.0;
-                    for (j, kj) in self.reference.final_gain().iter().enumerate() {
+                    let k = self
+                        .balance_gain
+                        .as_deref()
+                        .unwrap_or(self.reference.final_gain());
+                    for (j, kj) in k.iter().enumerate() {
                         let mut d = x[j] - target[j];
                         if (1..=n).contains(&j) {
                             d = wrap_pi(d);
