@@ -98,6 +98,40 @@ pub enum CommandError {
     },
 }
 
+/// The command intake of one tick, shared by the cart and rotary simulators: the newest
+/// valid command of `received` (oldest first) becomes `active`; invalid ones are counted and
+/// flagged; the tick is flagged late when no valid command answered sample `seq` (the sample
+/// of the previous tick; none is expected before the first). Returns the status bits.
+pub(crate) fn take_commands(
+    received: &[RcpCommand],
+    seq: u32,
+    active: &mut Option<RcpCommand>,
+    stats: &mut SimStats,
+) -> u32 {
+    let mut status = 0;
+    let mut newest: Option<&RcpCommand> = None;
+    for c in received {
+        match validate_command(c) {
+            Ok(()) => newest = Some(c),
+            Err(e) => {
+                stats.bad_commands += 1;
+                stats.last_bad_reason = Some(format!("command {}: {e}", c.sequence));
+                status |= RcpSample::STATUS_BAD_COMMAND;
+            }
+        }
+    }
+    let answered = newest.is_some_and(|c| c.answers_sample == seq);
+    if seq > 0 && !answered {
+        stats.late_commands += 1;
+        status |= RcpSample::STATUS_LATE_COMMAND;
+    }
+    if let Some(c) = newest {
+        *active = Some(c.clone());
+        stats.commands_applied += 1;
+    }
+    status
+}
+
 /// Checks every output of a command against the unit's ranges.
 pub fn validate_command(cmd: &RcpCommand) -> Result<(), CommandError> {
     let groups: [(&'static str, &[f32], f32, f32); 4] = [
@@ -323,27 +357,7 @@ impl Simulator {
     /// last tick, oldest first), sample at t_k, integrate to t_{k+1}. `stamp` goes on the
     /// sample's header (wall time in real time, sim time in lockstep).
     pub fn tick(&mut self, received: &[RcpCommand], stamp: Time) -> TickOutput {
-        let mut status = 0;
-        let mut newest: Option<&RcpCommand> = None;
-        for c in received {
-            match validate_command(c) {
-                Ok(()) => newest = Some(c),
-                Err(e) => {
-                    self.stats.bad_commands += 1;
-                    self.stats.last_bad_reason = Some(format!("command {}: {e}", c.sequence));
-                    status |= RcpSample::STATUS_BAD_COMMAND;
-                }
-            }
-        }
-        let answered = newest.is_some_and(|c| c.answers_sample == self.seq);
-        if self.seq > 0 && !answered {
-            self.stats.late_commands += 1;
-            status |= RcpSample::STATUS_LATE_COMMAND;
-        }
-        if let Some(c) = newest {
-            self.active = Some(c.clone());
-            self.stats.commands_applied += 1;
-        }
+        let mut status = take_commands(received, self.seq, &mut self.active, &mut self.stats);
         let u = self.applied_acceleration();
         if self
             .active

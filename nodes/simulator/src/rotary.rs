@@ -17,7 +17,7 @@ use pendulum_msgs::{
     DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, RcpCommand, RcpSample, Time,
 };
 
-use crate::{quantise, rng, validate_command, SimError, SimStats, TickOutput};
+use crate::{quantise, rng, take_commands, SimError, SimStats, TickOutput};
 
 /// Settings of the rotary simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -160,27 +160,7 @@ impl RotarySimulator {
     /// One tick (the cart simulator's semantics): apply the newest valid command
     /// of `received`, sample at t_k, integrate to t_{k+1} with the voltage held.
     pub fn tick(&mut self, received: &[RcpCommand], stamp: Time) -> TickOutput {
-        let mut status = 0;
-        let mut newest: Option<&RcpCommand> = None;
-        for c in received {
-            match validate_command(c) {
-                Ok(()) => newest = Some(c),
-                Err(e) => {
-                    self.stats.bad_commands += 1;
-                    self.stats.last_bad_reason = Some(format!("command {}: {e}", c.sequence));
-                    status |= RcpSample::STATUS_BAD_COMMAND;
-                }
-            }
-        }
-        let answered = newest.is_some_and(|c| c.answers_sample == self.seq);
-        if self.seq > 0 && !answered {
-            self.stats.late_commands += 1;
-            status |= RcpSample::STATUS_LATE_COMMAND;
-        }
-        if let Some(c) = newest {
-            self.active = Some(c.clone());
-            self.stats.commands_applied += 1;
-        }
+        let mut status = take_commands(received, self.seq, &mut self.active, &mut self.stats);
         let v = self.applied_voltage();
         if self
             .active
