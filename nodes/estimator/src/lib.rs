@@ -329,33 +329,15 @@ impl Estimator {
     pub fn step(&mut self, sample: &RcpSample) -> JointState {
         let chans = self.channels();
         let counts: Vec<i32> = chans.iter().map(|&c| sample.encoder[c]).collect();
-        match &self.last_counts {
-            None => {
-                for (u, &c) in self.unwrapped.iter_mut().zip(&counts) {
-                    *u = c as i64;
-                }
-            }
-            Some(last) => {
-                for ((u, &c), &l) in self.unwrapped.iter_mut().zip(&counts).zip(last) {
-                    *u += c.wrapping_sub(l) as i64;
-                }
-            }
-        }
+        unwrap_counts(&mut self.unwrapped, self.last_counts.as_deref(), &counts);
         self.last_counts = Some(counts);
-        let steps = match self.last_unit_time_us {
-            None => 1,
-            Some(last) => {
-                let dt = sample.unit_time_us.wrapping_sub(last) as f64;
-                let k = (dt / self.period_us).round();
-                if k < 1.0 || (dt - k * self.period_us).abs() > 0.25 * self.period_us || k > 1e4 {
-                    self.irregular_samples += 1;
-                    1
-                } else {
-                    self.bridged_periods += k as u64 - 1;
-                    k as u32
-                }
-            }
-        };
+        let steps = periods_since(
+            self.last_unit_time_us,
+            sample.unit_time_us,
+            self.period_us,
+            &mut self.irregular_samples,
+            &mut self.bridged_periods,
+        );
         self.last_unit_time_us = Some(sample.unit_time_us);
         let z = self.positions();
         let u = self.acting_acceleration();
@@ -387,6 +369,48 @@ impl Estimator {
             velocity,
             effort: vec![],
         }
+    }
+}
+
+/// Accumulates 32-bit encoder counts into unwrapped 64-bit positions [counts]: the first
+/// sample (`last` None) sets them, later ones add the wrapping difference.
+pub(crate) fn unwrap_counts(unwrapped: &mut [i64], last: Option<&[i32]>, counts: &[i32]) {
+    match last {
+        None => {
+            for (u, &c) in unwrapped.iter_mut().zip(counts) {
+                *u = c as i64;
+            }
+        }
+        Some(last) => {
+            for ((u, &c), &l) in unwrapped.iter_mut().zip(counts).zip(last) {
+                *u += c.wrapping_sub(l) as i64;
+            }
+        }
+    }
+}
+
+/// Sample periods since the last sample from the unit's µs clock (wrapping u64): 1 for the first
+/// sample or an irregular gap (counted in `irregular`: less than one period, more than 10⁴,
+/// or more than a quarter period off the grid); k > 1 when k − 1 samples are missing
+/// (counted in `bridged`).
+pub(crate) fn periods_since(
+    last_us: Option<u64>,
+    now_us: u64,
+    period_us: f64,
+    irregular: &mut u64,
+    bridged: &mut u64,
+) -> u32 {
+    let Some(last) = last_us else {
+        return 1;
+    };
+    let dt = now_us.wrapping_sub(last) as f64;
+    let k = (dt / period_us).round();
+    if k < 1.0 || (dt - k * period_us).abs() > 0.25 * period_us || k > 1e4 {
+        *irregular += 1;
+        1
+    } else {
+        *bridged += k as u64 - 1;
+        k as u32
     }
 }
 

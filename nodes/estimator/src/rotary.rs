@@ -83,33 +83,19 @@ impl RotaryEstimator {
             sample.encoder[self.map.arm_encoder],
             sample.encoder[self.map.pendulum_encoder],
         ];
-        match self.last_counts {
-            None => {
-                for (u, &c) in self.unwrapped.iter_mut().zip(&counts) {
-                    *u = c as i64;
-                }
-            }
-            Some(last) => {
-                for ((u, &c), l) in self.unwrapped.iter_mut().zip(&counts).zip(last) {
-                    *u += c.wrapping_sub(l) as i64;
-                }
-            }
-        }
+        crate::unwrap_counts(
+            &mut self.unwrapped,
+            self.last_counts.as_ref().map(|c| &c[..]),
+            &counts,
+        );
         self.last_counts = Some(counts);
-        let steps = match self.last_unit_time_us {
-            None => 1,
-            Some(last) => {
-                let dt = sample.unit_time_us.wrapping_sub(last) as f64;
-                let k = (dt / self.period_us).round();
-                if k < 1.0 || (dt - k * self.period_us).abs() > 0.25 * self.period_us || k > 1e4 {
-                    self.irregular_samples += 1;
-                    1
-                } else {
-                    self.bridged_periods += k as u64 - 1;
-                    k as u32
-                }
-            }
-        };
+        let steps = crate::periods_since(
+            self.last_unit_time_us,
+            sample.unit_time_us,
+            self.period_us,
+            &mut self.irregular_samples,
+            &mut self.bridged_periods,
+        );
         self.last_unit_time_us = Some(sample.unit_time_us);
         let tau = std::f64::consts::TAU;
         let zeros = [self.map.arm_zero_rad, self.map.pendulum_zero_rad];
