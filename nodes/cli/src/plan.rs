@@ -86,7 +86,8 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
     format!(
         "status {}; T = {:.4} s; cost {:.5}; int u^2 dt = {:.3}; max|u| = {:.2} m/s^2; \
          iterations {} (all starts {}, QP {}); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
-         mesh {}; local error {}; re-simulation error <= {} s: {}, max {}; P(t) min eig {}; solve {:.2} s",
+         mesh {}; local error {}; re-simulation error <= {} s: {}, max {}; closed loop {}; \
+         P(t) min eig {}; solve {:.2} s",
         p.status,
         p.duration,
         p.objective,
@@ -111,6 +112,11 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
             if v.accurate { "" } else { " (INACCURATE)" }
         )),
         v.map_or("-".into(), |v| format!("{:.2e}", v.max_error)),
+        p.closed_loop.as_ref().map_or("-".into(), |c| format!(
+            "{:.2e}{}",
+            c.max_error,
+            if c.accurate { "" } else { " (INACCURATE)" }
+        )),
         p.gains
             .as_ref()
             .map_or("-".into(), |g| format!("{:.3e}", g.p_min_eigenvalue)),

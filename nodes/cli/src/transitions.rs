@@ -32,6 +32,7 @@ struct Row {
     input_energy: f64,
     iterations: usize,
     resim_error_window: f64,
+    closed_loop_error: f64,
     seconds: f64,
 }
 
@@ -60,8 +61,8 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let mut rows = Vec::new();
     let t_all = Instant::now();
     println!(
-        "{:<16} {:<16} {:<12} {:>8} {:>8} {:>9} {:>10} {:>8}",
-        "from", "to", "status", "T [s]", "max|u|", "int u^2", "resim err", "time [s]"
+        "{:<16} {:<16} {:<12} {:>8} {:>8} {:>9} {:>10} {:>10} {:>8}",
+        "from", "to", "status", "T [s]", "max|u|", "int u^2", "resim err", "closed err", "time [s]"
     );
     for (i, (f, t)) in pairs.iter().enumerate() {
         eprint!("\r[{:>2}/{total}] {f} -> {t} ...                ", i + 1);
@@ -76,7 +77,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
                 to: t.clone(),
                 status: p.status.to_string(),
                 converged: p.status.converged(),
-                verified: p.verification.as_ref().is_some_and(|v| v.accurate),
+                verified: p.verified(),
                 duration: p.duration,
                 max_abs_input: p.max_abs_input,
                 input_energy: p.input_energy,
@@ -85,6 +86,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
                     .verification
                     .as_ref()
                     .map_or(f64::NAN, |v| v.max_error_in_window),
+                closed_loop_error: p.closed_loop.as_ref().map_or(f64::NAN, |c| c.max_error),
                 seconds: t0.elapsed().as_secs_f64(),
             },
             Err(e) => Row {
@@ -98,6 +100,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
                 input_energy: f64::NAN,
                 iterations: 0,
                 resim_error_window: f64::NAN,
+                closed_loop_error: f64::NAN,
                 seconds: t0.elapsed().as_secs_f64(),
             },
         };
@@ -113,7 +116,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         };
         eprint!("\r");
         println!(
-            "{:<16} {:<16} {:<12} {:>8.4} {:>8.2} {:>9.2} {:>10.2e} {:>8.1}",
+            "{:<16} {:<16} {:<12} {:>8.4} {:>8.2} {:>9.2} {:>10.2e} {:>10.2e} {:>8.1}",
             row.from,
             row.to,
             status,
@@ -121,6 +124,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
             row.max_abs_input,
             row.input_energy,
             row.resim_error_window,
+            row.closed_loop_error,
             row.seconds
         );
         rows.push(row);
@@ -128,7 +132,7 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let conv = rows.iter().filter(|r| r.converged).count();
     let ver = rows.iter().filter(|r| r.verified).count();
     println!(
-        "{conv}/{total} converged, {ver} verified by re-simulation; total {:.1} s",
+        "{conv}/{total} converged, {ver} verified by re-simulation (open or closed loop); total {:.1} s",
         t_all.elapsed().as_secs_f64()
     );
     if let Some(path) = json {

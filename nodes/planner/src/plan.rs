@@ -9,7 +9,9 @@ use crate::collocation::Scheme;
 use crate::planner::{plan, MeshRound, PlanError, PlanRequest, StartReport};
 use crate::sqp::SqpStatus;
 use crate::tvlqr::{tvlqr, Gains, LqWeights};
-use crate::verify::{resimulate, Verification, VerifyOptions};
+use crate::verify::{
+    resimulate, resimulate_closed_loop, ClosedLoopCheck, Verification, VerifyOptions,
+};
 
 /// Version of the plan format and algorithm; part of the cache key.
 pub const PLANNER_VERSION: &str = "pendulum_planner/2";
@@ -72,6 +74,9 @@ pub struct PlanFile {
     pub max_local_error: Option<f64>,
     /// Re-simulation check (None if the solve did not converge).
     pub verification: Option<Verification>,
+    /// Closed-loop re-simulation with the plan's gains (None without gains).
+    #[serde(default)]
+    pub closed_loop: Option<ClosedLoopCheck>,
     /// LQ weights of the gains.
     pub weights: LqWeights,
     /// TVLQR gains (None if not converged or the Riccati step failed).
@@ -81,11 +86,20 @@ pub struct PlanFile {
 }
 
 impl PlanFile {
-    /// Converged, verified in the window and with positive-definite Riccati solution.
+    /// Converged, with positive-definite Riccati solution, and verified by a second code
+    /// path: the open-loop re-simulation within its window, or (for plans from an unstable
+    /// equilibrium, whose open-loop replay the instability dominates) the closed-loop
+    /// re-simulation with the plan's gains over the whole plan.
     pub fn usable(&self) -> bool {
         self.status.converged()
-            && self.verification.as_ref().is_some_and(|v| v.accurate)
+            && self.verified()
             && self.gains.as_ref().is_some_and(|g| g.positive_definite)
+    }
+
+    /// The open-loop or the closed-loop re-simulation check passed.
+    pub fn verified(&self) -> bool {
+        self.verification.as_ref().is_some_and(|v| v.accurate)
+            || self.closed_loop.as_ref().is_some_and(|c| c.accurate)
     }
 }
 
@@ -150,6 +164,18 @@ pub fn make_plan(
     } else {
         (None, Some("plan did not converge".into()))
     };
+    let closed_loop = gains.as_ref().and_then(|g| {
+        resimulate_closed_loop(
+            &model,
+            sol.scheme,
+            &sol.times,
+            &sol.states,
+            &sol.inputs,
+            &g.k,
+            vopts.tolerance,
+        )
+        .ok()
+    });
     Ok(PlanFile {
         version: PLANNER_VERSION.into(),
         rig_name: rig.name.clone(),
@@ -177,6 +203,7 @@ pub fn make_plan(
         mesh: sol.mesh,
         max_local_error: sol.max_local_error,
         verification,
+        closed_loop,
         weights: weights.clone(),
         gains,
         gains_error,

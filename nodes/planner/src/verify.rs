@@ -155,3 +155,106 @@ pub fn resimulate(
         evaluations,
     })
 }
+
+/// Result of [`resimulate_closed_loop`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoopCheck {
+    /// max(|y_sim − y*|, |θ_sim,i − θ*_i|) at every plan point (m, rad): the positions
+    /// only, the quantities the controller's tracking limit and the swing-up's success
+    /// criterion judge (rates differ by up to ~1 rad/s in the fast part of a swing-up that
+    /// tracks within 2°).
+    pub errors: Vec<f64>,
+    /// Largest error over the plan.
+    pub max_error: f64,
+    /// Tolerance it was judged against (that of [`VerifyOptions`]).
+    pub tolerance: f64,
+    /// max_error ≤ tolerance.
+    pub accurate: bool,
+    /// Right-hand-side evaluations of the integrator.
+    pub evaluations: usize,
+}
+
+/// The second check for plans that start at an unstable equilibrium, where the open-loop
+/// replay of [`resimulate`] is dominated by the instability within the window: the model
+/// re-simulated with the plan's own feedback, `u = u*(t) − K(t)(x − x*(t))` (u* and x* as
+/// the scheme interpolates them, K linear between the points), by Dormand–Prince (rtol
+/// 1e-10, atol 1e-12) over the whole plan from x*(0). A plan that is a trajectory of the
+/// model up to its collocation error stays close to itself; one whose defects the feedback
+/// has to fight, or whose gains do not stabilise it, does not. Judged on the positions
+/// (see [`ClosedLoopCheck::errors`]) against `tolerance` (m, rad). `gains`: one row K(t_j)
+/// of length 2N+3 per plan point.
+pub fn resimulate_closed_loop(
+    model: &CartPendulum,
+    scheme: Scheme,
+    times: &[f64],
+    states: &[Vec<f64>],
+    inputs: &[f64],
+    gains: &[Vec<f64>],
+    tolerance: f64,
+) -> Result<ClosedLoopCheck, IntegrateError> {
+    let p = times.len();
+    if p < 2
+        || states.len() != p
+        || inputs.len() != p
+        || gains.len() != p
+        || !scheme.valid_points(p)
+    {
+        return Err(IntegrateError::InvalidArgument(format!(
+            "plan with {p} times, {} states, {} inputs, {} gains",
+            states.len(),
+            inputs.len(),
+            gains.len()
+        )));
+    }
+    let nx = states[0].len();
+    let derivs: Vec<Vec<f64>> = states
+        .iter()
+        .zip(inputs)
+        .map(|(x, &u)| {
+            let mut f = vec![0.0; nx];
+            if model.derivative_into(x, u, &mut f).is_err() {
+                f.iter_mut().for_each(|v| *v = f64::NAN);
+            }
+            f
+        })
+        .collect();
+    let mut xs = vec![0.0; nx];
+    let rhs = |t: f64, x: &DVector<f64>| -> DVector<f64> {
+        let mut xr = vec![0.0; nx];
+        scheme.state_into(times, states, &derivs, t, &mut xr);
+        let j = times.partition_point(|&s| s <= t).clamp(1, p - 1) - 1;
+        let w = ((t - times[j]) / (times[j + 1] - times[j])).clamp(0.0, 1.0);
+        let mut u = scheme.input_at(times, inputs, t);
+        for i in 0..nx {
+            let k = gains[j][i] * (1.0 - w) + gains[j + 1][i] * w;
+            u -= k * (x[i] - xr[i]);
+        }
+        model.derivative(x, u)
+    };
+    let dopts = Dopri5Options {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    let x0 = DVector::from_column_slice(&states[0]);
+    let out = dopri5_at(rhs, times[0], &x0, &times[1..], &dopts)?;
+    let positions = (nx - 3) / 2 + 1; // y and the N angles
+    let mut errors = vec![0.0];
+    for (x, want) in out.states.iter().zip(&states[1..]) {
+        xs.copy_from_slice(x.as_slice());
+        errors.push(
+            xs[..positions]
+                .iter()
+                .zip(want)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs())),
+        );
+    }
+    let max_error = errors.iter().fold(0.0f64, |m, e| m.max(*e));
+    Ok(ClosedLoopCheck {
+        max_error,
+        tolerance,
+        accurate: max_error <= tolerance,
+        errors,
+        evaluations: out.stats.evaluations,
+    })
+}

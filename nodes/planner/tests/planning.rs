@@ -166,3 +166,54 @@ fn cache_key_depends_on_rig_and_problem() {
     r2.r_weight = 0.2;
     assert_ne!(k, cache_key(builtin::SINGLE, &r2, &w));
 }
+
+/// The closed-loop re-simulation with the plan's own gains, on a transition that starts at
+/// the unstable upright equilibrium (single pendulum, up → down; for the triple's
+/// up-up-up → up-up-down the open-loop error in 0.5 s is 0.35 and this check's 0.034, see
+/// the issue notes): it passes on the plan (errors of the order of the collocation error)
+/// and fails when u* is spoiled by 2 m/s² for 0.1 s in the middle.
+#[test]
+fn closed_loop_check_verifies_plans_from_an_unstable_start() {
+    use pendulum_planner::verify::resimulate_closed_loop;
+    let rig = Rig::from_yaml_str(builtin::SINGLE).unwrap();
+    let mut req = PlanRequest::new(&rig, "up", "down");
+    req.r_weight = 0.1;
+    req.intervals = 30;
+    req.coarse_intervals = 30;
+    req.duration_guesses = vec![1.5];
+    let vopts = VerifyOptions::default();
+    let p = make_plan(
+        builtin::SINGLE,
+        &rig,
+        &req,
+        &vopts,
+        &LqWeights::default_for(1),
+    )
+    .unwrap();
+    assert!(p.status.converged(), "{:?}", p.status);
+    let ol = p.verification.as_ref().unwrap();
+    let cl = p
+        .closed_loop
+        .as_ref()
+        .expect("closed-loop check with gains");
+    println!(
+        "single up->down: T = {:.3} s, open-loop error in 0.5 s {:.2e}, closed-loop max {:.2e}",
+        p.duration, ol.max_error_in_window, cl.max_error
+    );
+    assert!(cl.accurate && cl.max_error < 0.01, "{}", cl.max_error);
+    assert!(p.verified() && p.usable());
+
+    let model = CartPendulum::new(&rig).unwrap();
+    let mut bad = p.inputs.clone();
+    let mid = p.duration / 2.0;
+    for (u, &t) in bad.iter_mut().zip(&p.times) {
+        if (t - mid).abs() < 0.05 {
+            *u += 2.0;
+        }
+    }
+    let k = &p.gains.as_ref().unwrap().k;
+    let spoiled =
+        resimulate_closed_loop(&model, p.scheme, &p.times, &p.states, &bad, k, 0.01).unwrap();
+    println!("spoiled u*: closed-loop max {:.2e}", spoiled.max_error);
+    assert!(spoiled.max_error > 10.0 * cl.max_error && !spoiled.accurate);
+}
