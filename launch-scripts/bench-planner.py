@@ -2,13 +2,14 @@
 """Benchmark of the planner against CasADi + IPOPT on the same problem and grid.
 
 Problem: swing-up (all links down -> all up) of the rig, Hermite-Simpson (separated) with
-K intervals, free T, objective T + R * quadrature of u^2, |y|, |y'|, |u| from the rig's limits.
+K intervals, free T, objective T + R * quadrature of u^2, |y|, |y'|, |u| from the rig's limits,
+and every |joint rate| <= --max-rate (default 20 rad/s, the planner's default; 0: free).
 CasADi gets its own model, written here from SPEC section 1 (absolute-angle mass matrix,
 relative coordinates by S), so the comparison is also a check of the Rust model; it
 starts from the same smooth guess (cosine blend, T = 2.5 s) without multi-start.
 Prints both solve times and T side by side and the ratio.
 
-    launch-scripts/bench-planner [--rig FILE] [--R 0.1] [--intervals 30]
+    launch-scripts/bench-planner [--rig FILE] [--R 0.1] [--intervals 30] [--max-rate 20]
 """
 import argparse, json, math, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -49,7 +50,7 @@ def model(rig):
     return n, ca.Function("f", [x, u], [xdot])
 
 
-def casadi_solve(rig, R, K, t0):
+def casadi_solve(rig, R, K, t0, max_rate):
     n, f = model(rig); nx = 2 * n + 3; lim = rig["limits"]
     P = 2 * K + 1
     opti = ca.Opti()
@@ -69,6 +70,9 @@ def casadi_solve(rig, R, K, t0):
     opti.subject_to(opti.bounded(-lim["position"], X[0, :], lim["position"]))
     opti.subject_to(opti.bounded(-lim["velocity"], X[n + 1, :], lim["velocity"]))
     opti.subject_to(opti.bounded(-lim["acceleration"], U, lim["acceleration"]))
+    if max_rate > 0:
+        for i in range(n):
+            opti.subject_to(opti.bounded(-max_rate, X[n + 2 + i, :], max_rate))
     opti.subject_to(opti.bounded(0.2, T, 15.0))
     for j in range(P):  # same smooth guess as the Rust planner (cosine blend, u = 0)
         tau = j / (P - 1); s = 0.5 * (1 - math.cos(math.pi * tau))
@@ -93,6 +97,7 @@ def main():
     ap.add_argument("--rig", default=str(ROOT / "nodes/model/rigs/triple-table2.yaml"))
     ap.add_argument("--R", type=float, default=0.1)
     ap.add_argument("--intervals", type=int, default=30)
+    ap.add_argument("--max-rate", type=float, default=20.0)
     ap.add_argument("--pendulum", default=str(ROOT / "target/release/pendulum"))
     a = ap.parse_args()
     rig = yaml.safe_load(Path(a.rig).read_text()); n = len(rig["links"])
@@ -103,11 +108,13 @@ def main():
         subprocess.run([a.pendulum, "plan", "--rig", a.rig, "--from", frm, "--to", to,
                         "--R", str(a.R), "--intervals", str(a.intervals), "--coarse",
                         str(a.intervals), "--homotopy-r", str(max(a.R, 1e-9)), "--guesses", "2.5",
-                        "--out", str(out)], check=False, stdout=subprocess.DEVNULL)
+                        "--max-rate", str(a.max_rate), "--out", str(out)],
+                       check=False, stdout=subprocess.DEVNULL)
         rust_s = time.perf_counter() - t
         p = json.loads(out.read_text())
-    c = casadi_solve(rig, a.R, a.intervals, 2.5)
-    print(f"problem: {rig['name']} swing-up, Hermite-Simpson K = {a.intervals}, R = {a.R}")
+    c = casadi_solve(rig, a.R, a.intervals, 2.5, a.max_rate)
+    print(f"problem: {rig['name']} swing-up, Hermite-Simpson K = {a.intervals}, R = {a.R}, "
+          f"|joint rates| <= {a.max_rate if a.max_rate > 0 else 'free'} rad/s")
     print(f"{'solver':<22} {'status':<24} {'T [s]':>9} {'iters':>7} {'time [s]':>9}")
     print(f"{'pendulum_planner SQP':<22} {str(p['status']):<24} {p['duration']:>9.5f} {p['total_iterations']:>7} {rust_s:>9.2f}")
     print(f"{'CasADi + IPOPT':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
