@@ -93,6 +93,12 @@ fn usage() -> String {
 }
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so printing into a closed pipe (`pendulum plan ... | head -1`)
+    // would panic in println!; a command-line tool should end as the shell expects.
+    // SAFETY: called first in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let result = match argv.first().map(String::as_str) {
         None => Err(CliError::usage("no command given", &usage())),
