@@ -171,11 +171,13 @@ def test_vunit_killed_and_restarted_bridge_reports_and_reconnects(tmp_path):
 
 
 def test_one_percent_corrupted_bytes_are_all_rejected_and_counted(tmp_path):
-    """1 % of the bytes in each direction flipped: every damaged frame is rejected and counted
-    (exactly: the unit counts the frames it damaged). At 1 % two thirds of the 111-byte sample
-    frames are lost and the triple pendulum falls."""
+    """1 % (and 0.2 %) of the bytes in each direction flipped: every damaged frame is rejected
+    and counted (exactly: the unit counts the frames it damaged), and the loop still balances
+    (balance-hil's criterion: |theta_i| < 1 deg and |y| < 5 cm from 5 s after the release, on
+    the unit's plant state; no controller fault). The shipped config negotiates protocol 1.1's
+    compact frames sent twice: at 1 % about 83 % of the ticks' samples arrive (full frames
+    once: 33 %, and the pendulum falls)."""
     domain = harness.new_domain()
-    results = {}
     for corrupt in ("0.01", "0.002"):
         run = f"corrupt-{corrupt}"
         e = dict(os.environ, RUN_ID=run, BAGS_DIR=str(tmp_path), PENDULUM_BUILT="1",
@@ -188,6 +190,8 @@ def test_one_percent_corrupted_bytes_are_all_rejected_and_counted(tmp_path):
         unit = [l for l in out.splitlines() if l.startswith("pendulum-vunit: ") and "ticks" in l][-1]
         frames = [l for l in out.splitlines() if "corrupted frames:" in l][-1]
         br = [l for l in out.splitlines() if l.startswith("pendulum-bridge: ") and "sessions" in l][-1]
+        link = [l for l in out.splitlines() if "pendulum-bridge: connected:" in l][-1]
+        assert "compact samples" in link and "sent 2x" in link, link
         sent_bad = number(frames, r"(\d+) sent")
         recv_bad = number(frames, r"(\d+) received")
         # Unit -> bridge: every damaged sample is a CRC error at the bridge, none slips through.
@@ -196,13 +200,17 @@ def test_one_percent_corrupted_bytes_are_all_rejected_and_counted(tmp_path):
         assert number(unit, r"(\d+) corrupted and") == recv_bad > 0, (frames, unit)
         assert number(br, r"(\d+) rejected frames") == 0
         assert "panicked" not in out
-        results[corrupt] = out
-    # Whether the loop still balances under corruption is reported, not asserted: at 1 % it
-    # falls, at 0.2 % it held in most runs and reached 3.6 deg in one (the issue's "still
-    # balances at 1 %" is not met; see the issue note).
-    for corrupt, out in results.items():
+        ticks = number(unit, r"(\d+) ticks")
+        delivered = number(br, r"(\d+) samples \(") / ticks
+        applied = number(unit, r"(\d+) commands applied") / ticks
         bal = [l for l in out.splitlines() if "from 5 s after the release" in l][-1]
-        print(f"corruption {corrupt}: {bal}")
+        print(f"corruption {corrupt}: {delivered:.1%} of the samples delivered, "
+              f"{applied:.1%} of the ticks with a command applied; {bal}")
+        # The loop still balances.
+        assert "FAULT" not in out, out
+        assert number(bal, r"max \|y\| ([\d.]+) m") < 0.05, bal
+        thetas = [float(v) for v in bal.split("max |theta| ")[1].split(" deg")[0].split(", ")]
+        assert max(thetas) < 1.0, bal
 
 
 def test_future_protocol_version_is_a_clear_error(tmp_path):

@@ -24,6 +24,15 @@ drive:                           # ... and the bridge turns it into the BLDC dut
 watchdog_ticks: 20               # the unit zeroes and latches its outputs after 20 idle ticks (see below)
 setpoint_timeout_ms: 100.0       # hold a missing controller set-point at most this long
 answer_deadline_fraction: 0.75   # answer a sample with the held set-point after 0.75 Ts
+link:                            # protocol 1.1 link options asked for in HELLO (docs/lw-rcp02-protocol.md)
+  compact_samples: true          # 52-byte COMPACT_SAMPLE: the 4 encoders of the channel map + ...
+  sample_adcs: [6, 7]            # ... the duty monitor and current sense (instead of 111 bytes)
+  compact_commands: true         # 23-byte COMPACT_COMMAND (BLDC duties) when all else is zero
+  repeat: 2                      # every sample and command sent twice: a corrupted copy is covered
+# link: measured with launch-scripts/balance-hil CORRUPT=0.01 (1 % of bytes damaged each way,
+# UDP, 8 s): full frames sent once deliver 32 % of the samples and the pendulum falls; compact
+# frames once 59 % (falls); compact twice 82 % (max |theta| 0.44 deg after 5 s); three times
+# 92 % (0.43 deg). A unit of protocol 1.0 drops a HELLO with options: use `link: {}` for one.
 # watchdog_ticks: 20 ticks is 20 ms at 1 kHz, 10 ms at 2 kHz. With 3 ticks the balance runs on
 # the project's 2-core VMs trip the watchdog now and then: the kernel delivers pty and loopback
 # UDP data in kworker/softirq context, which ordinary load delays by several ms even when the

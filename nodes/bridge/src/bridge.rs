@@ -28,7 +28,8 @@ use pendulum_msgs::{
 use crate::config::BridgeConfig;
 use crate::drive::{CartDrive, DriveConfigError};
 use crate::protocol::{
-    self, flags, status, ChannelCounts, CommandFrame, DecodeError, Info, SampleFrame,
+    self, flags, status, ChannelCounts, CommandFrame, DecodeError, Frame, Info, LinkOptions,
+    SampleFrame,
 };
 
 /// Errors of the bridge logic.
@@ -88,6 +89,8 @@ pub struct BridgeStats {
     pub overtaken_samples: u64,
     /// Ticks whose sample did not arrive (lost or corrupted) answered with the held set-point.
     pub lost_sample_answers: u64,
+    /// Repeated copies of a sample already received (link option `repeat`), dropped.
+    pub repeated_samples: u64,
     /// Handshakes completed.
     pub sessions: u64,
     /// The last error, as text.
@@ -190,6 +193,8 @@ pub struct Bridge {
     unit_latency: Latencies,
     controller_latency: Latencies,
     session_open: bool,
+    /// Link options the unit granted in the last handshake.
+    options: LinkOptions,
 }
 
 impl Bridge {
@@ -226,6 +231,7 @@ impl Bridge {
             unit_latency: Latencies::default(),
             controller_latency: Latencies::default(),
             session_open: false,
+            options: LinkOptions::default(),
         })
     }
 
@@ -273,6 +279,7 @@ impl Bridge {
             self.stats.last_error = Some(e.to_string());
             return Err(e);
         }
+        self.options = info.options;
         self.period_us = info.period_us;
         self.timeout_ticks =
             ((self.cfg.setpoint_timeout_ms * 1000.0 / info.period_us as f64).ceil() as u32).max(1);
@@ -307,6 +314,47 @@ impl Bridge {
             self.stats.rejected_frames += 1;
         }
         self.stats.last_error = Some(e.to_string());
+    }
+
+    /// The HELLO to send: the configured period request and link options.
+    pub fn hello(&self, requested_period_us: u32) -> protocol::Hello {
+        protocol::Hello {
+            requested_period_us,
+            options: self.cfg.link_options(),
+        }
+    }
+
+    /// Link options the unit granted in the last handshake (the default until one).
+    pub fn options(&self) -> LinkOptions {
+        self.options
+    }
+
+    /// A unit command as the frame to put on the link: a COMPACT_COMMAND when granted and
+    /// lossless, else a COMMAND. The binary sends it [`LinkOptions::repeat`] times.
+    pub fn command_frame(&self, f: CommandFrame) -> Frame {
+        if self.options.compact_commands && protocol::fits_compact_command(&f) {
+            Frame::CompactCommand(f)
+        } else {
+            Frame::Command(f)
+        }
+    }
+
+    /// A sample frame from the link: a repeated copy of a sample already received (same or
+    /// older sequence in this session) is counted and dropped (`None`); anything else is
+    /// [`Bridge::on_sample`].
+    pub fn on_sample_copy(
+        &mut self,
+        s: &SampleFrame,
+        host_us: u64,
+        wall_ns: i64,
+    ) -> Option<SampleOut> {
+        if let Some(l) = self.last_seq {
+            if (s.sequence.wrapping_sub(l) as i32) <= 0 {
+                self.stats.repeated_samples += 1;
+                return None;
+            }
+        }
+        Some(self.on_sample(s, host_us, wall_ns))
     }
 
     /// A sample from the unit, received at `host_us` (wall time `wall_ns`).
@@ -565,6 +613,10 @@ impl Bridge {
             KeyValue::new("stale_ticks", s.stale_ticks),
             KeyValue::new("overtaken_samples", s.overtaken_samples),
             KeyValue::new("lost_sample_answers", s.lost_sample_answers),
+            KeyValue::new("repeated_samples", s.repeated_samples),
+            KeyValue::new("link_repeat", self.options.repeat),
+            KeyValue::new("compact_samples", self.options.compact_samples),
+            KeyValue::new("compact_commands", self.options.compact_commands),
         ];
         for (name, l) in [
             ("unit_latency", &self.unit_latency),
@@ -653,6 +705,7 @@ mod tests {
             channels: ChannelCounts::LW_RCP02,
             watchdog_ticks: 3,
             unit_time_us: 0,
+            options: LinkOptions::default(),
         }
     }
 
@@ -725,6 +778,53 @@ mod tests {
         // A sample re-anchors the schedule.
         b.on_sample(&sample(4), 4100, 0);
         assert_eq!(b.deadline_us(), Some(4850));
+    }
+
+    #[test]
+    fn repeated_copies_are_dropped_and_commands_go_compact_when_granted() {
+        let cfg = BridgeConfig::from_yaml(include_str!("../config/bldc-drive.yaml"), 3).unwrap();
+        let mut b = Bridge::new(cfg, 100_000.0, 2.0, "r").unwrap();
+        let hello = b.hello(1000);
+        assert_eq!(hello.options.repeat, 2);
+        // A unit of protocol 1.0 grants nothing: full commands.
+        b.on_info(&info(), 1000).unwrap();
+        assert_eq!(b.options(), LinkOptions::default());
+        assert!(matches!(
+            b.command_frame(CommandFrame::default()),
+            Frame::Command(_)
+        ));
+        b.on_info(
+            &Info {
+                options: hello.options,
+                ..info()
+            },
+            1000,
+        )
+        .unwrap();
+        assert!(matches!(
+            b.command_frame(CommandFrame::default()),
+            Frame::CompactCommand(_)
+        ));
+        let mut c = CommandFrame::default();
+        c.digital_out = 1;
+        assert!(
+            matches!(b.command_frame(c), Frame::Command(_)),
+            "lossless only"
+        );
+        // Two copies of each sample: the second is dropped, gaps count only lost ones.
+        assert!(b.on_sample_copy(&sample(1), 1000, 0).is_some());
+        assert!(b.on_sample_copy(&sample(1), 1010, 0).is_none());
+        assert!(b.on_sample_copy(&sample(3), 3000, 0).is_some());
+        assert!(
+            b.on_sample_copy(&sample(2), 3010, 0).is_none(),
+            "older: dropped"
+        );
+        assert!(b.on_sample_copy(&sample(3), 3020, 0).is_none());
+        let st = b.stats();
+        assert_eq!(
+            (st.samples, st.repeated_samples, st.sequence_gaps),
+            (2, 3, 1)
+        );
     }
 
     #[test]

@@ -21,6 +21,8 @@ use pendulum_msgs::io::ChannelMap;
 use serde::{Deserialize, Serialize};
 
 use crate::drive::DriveConfig;
+use crate::protocol::{LinkOptions, MAX_REPEAT};
+use pendulum_msgs::ADC_CHANNELS;
 
 /// The bridge's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,6 +41,36 @@ pub struct BridgeConfig {
     /// With the drive: a sample whose controller answer has not arrived within this fraction
     /// of the sample period after the sample was received is answered with the held set-point.
     pub answer_deadline_fraction: f64,
+    /// Link options of protocol 1.1 asked for in the handshake.
+    pub link: LinkConfig,
+}
+
+/// The `link:` section: what the bridge asks the unit for in HELLO (protocol 1.1,
+/// `docs/lw-rcp02-protocol.md`). A unit that grants nothing (protocol 1.0) gets full frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Ask for COMPACT_SAMPLE frames carrying only the channel map's encoders and
+    /// `sample_adcs`.
+    pub compact_samples: bool,
+    /// ADC channels the compact samples carry besides the encoders (0..8).
+    pub sample_adcs: Vec<usize>,
+    /// Send COMPACT_COMMAND frames (BLDC duties only) when every other output is zero.
+    pub compact_commands: bool,
+    /// Copies of every sample and command on the link, 1..=3.
+    pub repeat: u8,
+}
+
+impl Default for LinkConfig {
+    /// Protocol 1.0: full frames, once.
+    fn default() -> Self {
+        LinkConfig {
+            compact_samples: false,
+            sample_adcs: Vec::new(),
+            compact_commands: false,
+            repeat: 1,
+        }
+    }
 }
 
 impl Default for BridgeConfig {
@@ -49,6 +81,7 @@ impl Default for BridgeConfig {
             watchdog_ticks: 20,
             setpoint_timeout_ms: 100.0,
             answer_deadline_fraction: 0.75,
+            link: LinkConfig::default(),
         }
     }
 }
@@ -112,7 +145,41 @@ impl BridgeConfig {
                 self.answer_deadline_fraction
             )));
         }
+        let l = &self.link;
+        if !(1..=MAX_REPEAT).contains(&l.repeat) {
+            return Err(ConfigError::Value(format!(
+                "link.repeat = {}: must be 1..={MAX_REPEAT}",
+                l.repeat
+            )));
+        }
+        if let Some(a) = l.sample_adcs.iter().find(|&&a| a >= ADC_CHANNELS) {
+            return Err(ConfigError::Value(format!(
+                "link.sample_adcs: ADC {a}: the unit has {ADC_CHANNELS}"
+            )));
+        }
         Ok(())
+    }
+
+    /// The [`LinkOptions`] to ask for: compact samples carry the channel map's encoders
+    /// (cart and links) and `link.sample_adcs`.
+    pub fn link_options(&self) -> LinkOptions {
+        let l = &self.link;
+        let mut o = LinkOptions {
+            compact_commands: l.compact_commands,
+            repeat: l.repeat,
+            ..LinkOptions::default()
+        };
+        if l.compact_samples {
+            o.compact_samples = true;
+            let m = &self.channels;
+            for &e in std::iter::once(&m.cart_encoder).chain(&m.link_encoders) {
+                o.sample_encoders |= 1 << e;
+            }
+            for &a in &l.sample_adcs {
+                o.sample_adcs |= 1 << a;
+            }
+        }
+        o
     }
 }
 
@@ -123,7 +190,30 @@ mod tests {
     #[test]
     fn shipped_config_parses() {
         let c = BridgeConfig::from_yaml(include_str!("../config/bldc-drive.yaml"), 3).unwrap();
-        assert_eq!(c, BridgeConfig::for_links(3));
+        // The defaults, but for the link options of protocol 1.1.
+        let link = LinkConfig {
+            compact_samples: true,
+            sample_adcs: vec![6, 7],
+            compact_commands: true,
+            repeat: 2,
+        };
+        assert_eq!(
+            c,
+            BridgeConfig {
+                link,
+                ..BridgeConfig::for_links(3)
+            }
+        );
+        let o = c.link_options();
+        assert_eq!(
+            (o.sample_encoders, o.sample_adcs, o.repeat),
+            (0x0f, 0xc0, 2)
+        );
+        assert!(o.compact_samples && o.compact_commands);
+        assert_eq!(
+            BridgeConfig::for_links(3).link_options(),
+            LinkOptions::default()
+        );
         let p = BridgeConfig::from_yaml(include_str!("../config/passthrough.yaml"), 3).unwrap();
         assert!(p.drive.is_none());
     }
@@ -138,5 +228,9 @@ mod tests {
         assert!(e.to_string().contains("cart_encoder"), "{e}");
         let e = BridgeConfig::from_yaml("answer_deadline_fraction: 1.5", 3).unwrap_err();
         assert!(matches!(e, ConfigError::Value(_)));
+        let e = BridgeConfig::from_yaml("link: { repeat: 4 }", 3).unwrap_err();
+        assert!(e.to_string().contains("link.repeat = 4"), "{e}");
+        let e = BridgeConfig::from_yaml("link: { sample_adcs: [8] }", 3).unwrap_err();
+        assert!(e.to_string().contains("ADC 8"), "{e}");
     }
 }

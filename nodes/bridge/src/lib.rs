@@ -5,7 +5,8 @@
 //! `/dev/ttyACM*`); the host answers each with a command frame, applied at the next tick. This
 //! crate holds:
 //!
-//! * [`protocol`]: the wire protocol, version 1 (defined here; `docs/lw-rcp02-protocol.md`),
+//! * [`protocol`]: the wire protocol, version 1, revisions 1.0 and 1.1 (compact frames and
+//!   repeated copies, negotiated in the handshake; defined here, `docs/lw-rcp02-protocol.md`),
 //!   as a sans-io codec: [`protocol::StreamDecoder`] (COBS byte stream) and
 //!   [`protocol::decode_datagram`] (UDP), CRC-32, version byte, handshake (HELLO → INFO with
 //!   the sample period and channel counts).
@@ -29,7 +30,8 @@
 //! `<ns>` defaults to `cart_pendulum`. Diagnostics (`pendulum_bridge: lw-rcp02`): connected,
 //! sessions, samples, `sequence_gaps`, `crc_errors`, `rejected_frames`, `late_commands`,
 //! `bad_commands`, `overruns`, `watchdog_trips`, `watchdog_tripped`, `held_setpoints`,
-//! `stale_ticks`, `overtaken_samples`, `lost_sample_answers`, and p50/p99/max of `unit_latency` (the unit-measured time from sample k to
+//! `stale_ticks`, `overtaken_samples`, `lost_sample_answers`, `repeated_samples` (copies dropped),
+//! the granted link options (`link_repeat`, `compact_samples`, `compact_commands`), and p50/p99/max of `unit_latency` (the unit-measured time from sample k to
 //! the arrival of the command answering it) and `controller_latency` (sample received →
 //! controller command received, on the host).
 //!
@@ -42,7 +44,8 @@
 //! ## Hardware
 //!
 //! `pendulum-bridge --serial /dev/ttyACM0 --rig … --config nodes/bridge/config/bldc-drive.yaml`
-//! against a unit that speaks protocol version 1.
+//! against a unit that speaks protocol version 1 (revision 1.1 for the shipped config's `link:`
+//! options; `link: {}` for a 1.0 unit).
 
 #![warn(missing_docs)]
 
@@ -56,8 +59,10 @@ pub mod transport;
 pub mod unit;
 
 pub use bridge::{Bridge, BridgeError, BridgeStats, Latencies, Percentiles};
-pub use config::BridgeConfig;
+pub use config::{BridgeConfig, LinkConfig};
 pub use drive::{CartDrive, DriveConfig, DriveOutput, Feedforward};
 pub use plant::{CartDynamics, DriveChain, DrivenPlant};
-pub use protocol::{CommandFrame, DecodeError, Frame, SampleFrame, StreamDecoder};
+pub use protocol::{
+    CommandFrame, CompactSample, DecodeError, Frame, LinkOptions, SampleFrame, StreamDecoder,
+};
 pub use unit::{UnitConfig, VirtualUnit};

@@ -63,6 +63,10 @@ pub enum FrameType {
     Sample = 0x10,
     /// Host → unit: the outputs, one per sample.
     Command = 0x20,
+    /// Unit → host (protocol 1.1, negotiated): a sample with only the channels in use.
+    CompactSample = 0x11,
+    /// Host → unit (protocol 1.1, negotiated): only the BLDC duties; all other outputs zero.
+    CompactCommand = 0x21,
 }
 
 impl FrameType {
@@ -72,27 +76,166 @@ impl FrameType {
             0x02 => FrameType::Info,
             0x10 => FrameType::Sample,
             0x20 => FrameType::Command,
+            0x11 => FrameType::CompactSample,
+            0x21 => FrameType::CompactCommand,
             _ => return None,
         })
     }
 
-    /// Body length of this type in version 1 \[bytes\].
+    /// Body length of this type in protocol 1.0 \[bytes\]; for the types of 1.1 whose
+    /// length varies, the shortest ([`Frame::body_len`] gives a frame's own).
     pub fn body_len(self) -> usize {
         match self {
             FrameType::Hello => 4,
             FrameType::Info => 29,
             FrameType::Sample => 103,
             FrameType::Command => 46,
+            FrameType::CompactSample => COMPACT_SAMPLE_FIXED_LEN,
+            FrameType::CompactCommand => 15,
         }
     }
 }
 
-/// Host → unit: start a session. Body (4 bytes): `requested_period_us` u32 (0: keep the unit's
-/// period; otherwise ≥ [`MIN_PERIOD_US`]).
+/// Host → unit: start a session. Body (4 bytes, protocol 1.0; 8 bytes, 1.1):
+/// `requested_period_us` u32 (0: keep the unit's period; otherwise ≥ [`MIN_PERIOD_US`]), then
+/// in 1.1 the [`LinkOptions`] asked for (4 bytes). A HELLO without options asks for none.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Hello {
     /// Sample period asked for \[µs\], 0 = keep.
     pub requested_period_us: u32,
+    /// Link options asked for (protocol 1.1; the default is 1.0's behaviour and is sent as
+    /// the 4-byte body).
+    pub options: LinkOptions,
+}
+
+/// Most copies of each sample and command [`LinkOptions::repeat`] may ask for.
+pub const MAX_REPEAT: u8 = 3;
+
+/// Fixed part of a COMPACT_SAMPLE body \[bytes\] (before the channel values).
+pub const COMPACT_SAMPLE_FIXED_LEN: usize = 24;
+
+/// Link options of protocol 1.1, asked for in [`Hello`] and granted in [`Info`] (4 bytes on
+/// the wire):
+///
+/// | off | type | field |
+/// |---|---|---|
+/// | 0 | u8 | flags: bit 0 compact samples, bit 1 compact commands (others 0) |
+/// | 1 | u8 | encoders carried by compact samples, bit i = encoder i (0 unless bit 0) |
+/// | 2 | u8 | ADC channels carried by compact samples, bit i = ADC i (0 unless bit 0) |
+/// | 3 | u8 | `repeat`: copies of every SAMPLE/COMMAND frame sent, 1..=[`MAX_REPEAT`] |
+///
+/// Each copy is a frame of its own (a datagram, or a COBS block), so that a corrupted copy
+/// costs nothing while another arrives; the receiver keeps the first intact copy of a
+/// sequence number and drops the others.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkOptions {
+    /// The unit sends [`CompactSample`]s instead of 103-byte samples.
+    pub compact_samples: bool,
+    /// Encoders a compact sample carries (bit i = encoder i).
+    pub sample_encoders: u8,
+    /// ADC channels a compact sample carries (bit i = ADC i).
+    pub sample_adcs: u8,
+    /// The host may send COMPACT_COMMAND frames (BLDC duties only) when every other output
+    /// is zero.
+    pub compact_commands: bool,
+    /// Copies of each sample and command, 1..=[`MAX_REPEAT`].
+    pub repeat: u8,
+}
+
+impl Default for LinkOptions {
+    /// Protocol 1.0: full frames, sent once.
+    fn default() -> Self {
+        LinkOptions {
+            compact_samples: false,
+            sample_encoders: 0,
+            sample_adcs: 0,
+            compact_commands: false,
+            repeat: 1,
+        }
+    }
+}
+
+/// Unit → host, protocol 1.1 (when [`LinkOptions::compact_samples`] was granted): a sample
+/// with only the channels in use. Body (24 + 4·e + 2·a bytes, e and a the bits set in the
+/// masks):
+///
+/// | off | type | field |
+/// |---|---|---|
+/// | 0 | u32 | `sequence` (as in [`SampleFrame`]) |
+/// | 4 | u64 | `unit_time_us` \[µs\] |
+/// | 12 | u16 | `status` |
+/// | 14 | u32 | `last_command_sequence` |
+/// | 18 | u32 | `command_latency_us` \[µs\] |
+/// | 22 | u8 | encoder mask, bit i = encoder i carried |
+/// | 23 | u8 | ADC mask, bit i = ADC i carried |
+/// | 24 | i32 × e | the carried encoder counters, ascending channel \[counts\] |
+/// | 24+4e | u16 × a | the carried ADC codes, ascending channel, 0..=4095 |
+///
+/// Channels not carried (and the digital inputs and captures) are 0 in [`Self::sample`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CompactSample {
+    /// Encoders carried (bit i = encoder i).
+    pub encoders: u8,
+    /// ADC channels carried (bit i = ADC i).
+    pub adcs: u8,
+    /// The sample; channels not carried are 0.
+    pub sample: SampleFrame,
+}
+
+impl CompactSample {
+    /// The compact form of `s` carrying the channels of the masks (the others set to 0).
+    pub fn new(s: &SampleFrame, encoders: u8, adcs: u8) -> Self {
+        let mut c = SampleFrame {
+            sequence: s.sequence,
+            unit_time_us: s.unit_time_us,
+            status: s.status,
+            last_command_sequence: s.last_command_sequence,
+            command_latency_us: s.command_latency_us,
+            ..SampleFrame::default()
+        };
+        for i in 0..ENCODER_CHANNELS {
+            if encoders & (1 << i) != 0 {
+                c.encoder[i] = s.encoder[i];
+            }
+        }
+        for i in 0..ADC_CHANNELS {
+            if adcs & (1 << i) != 0 {
+                c.adc[i] = s.adc[i];
+            }
+        }
+        CompactSample {
+            encoders,
+            adcs,
+            sample: c,
+        }
+    }
+
+    /// Body length \[bytes\].
+    pub fn body_len(&self) -> usize {
+        COMPACT_SAMPLE_FIXED_LEN
+            + 4 * self.encoders.count_ones() as usize
+            + 2 * self.adcs.count_ones() as usize
+    }
+}
+
+/// Whether `c` can go as a COMPACT_COMMAND without loss: every output but the BLDC duties 0.
+pub fn fits_compact_command(c: &CommandFrame) -> bool {
+    c.pwm.iter().all(|&v| v == 0)
+        && c.dac.iter().all(|&v| v == 0)
+        && c.digital_out == 0
+        && c.frequency_hz.iter().all(|&v| v == 0)
+}
+
+/// `c` with every output a COMPACT_COMMAND does not carry set to 0.
+pub fn compact_command(c: &CommandFrame) -> CommandFrame {
+    CommandFrame {
+        sequence: c.sequence,
+        answers_sample: c.answers_sample,
+        flags: c.flags,
+        watchdog_ticks: c.watchdog_ticks,
+        bldc: c.bldc,
+        ..CommandFrame::default()
+    }
 }
 
 /// Unit → host: the unit's description. Body (29 bytes):
@@ -104,6 +247,7 @@ pub struct Hello {
 /// | 8 | u8 ×11 | channel counts: encoders, ADCs, ADC bits, digital-in bits, captures, PWMs, BLDCs, DACs, DAC bits, digital-out bits, frequency outputs |
 /// | 19 | u16 | `watchdog_ticks`: the watchdog the unit uses until a command sets one |
 /// | 21 | u64 | `unit_time_us`: the unit clock when the INFO frame was sent \[µs\] |
+/// | 29 | 4 bytes | protocol 1.1, only in answer to a HELLO with options: the [`LinkOptions`] granted |
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Info {
     /// Sample period in force \[µs\].
@@ -116,6 +260,8 @@ pub struct Info {
     pub watchdog_ticks: u16,
     /// Unit clock at sending \[µs\].
     pub unit_time_us: u64,
+    /// Link options granted (protocol 1.1; the default: none, sent as the 29-byte body).
+    pub options: LinkOptions,
 }
 
 /// Channel counts and resolutions the unit reports in [`Info`] (paper 1, Table 1).
@@ -298,6 +444,12 @@ pub enum Frame {
     Sample(SampleFrame),
     /// See [`CommandFrame`].
     Command(CommandFrame),
+    /// See [`CompactSample`] (protocol 1.1).
+    CompactSample(CompactSample),
+    /// A COMPACT_COMMAND (protocol 1.1). Body (15 bytes): `sequence` u32, `answers_sample`
+    /// u32, `flags` u8, `watchdog_ticks` u16, BLDC duty codes i16 ×2 (as in [`CommandFrame`]);
+    /// every other output is 0 (decoded as 0; not sent).
+    CompactCommand(CommandFrame),
 }
 
 impl Frame {
@@ -308,6 +460,35 @@ impl Frame {
             Frame::Info(_) => FrameType::Info,
             Frame::Sample(_) => FrameType::Sample,
             Frame::Command(_) => FrameType::Command,
+            Frame::CompactSample(_) => FrameType::CompactSample,
+            Frame::CompactCommand(_) => FrameType::CompactCommand,
+        }
+    }
+
+    /// Body length of this frame \[bytes\].
+    pub fn body_len(&self) -> usize {
+        match self {
+            Frame::Hello(h) if h.options != LinkOptions::default() => 8,
+            Frame::Info(i) if i.options != LinkOptions::default() => 33,
+            Frame::CompactSample(c) => c.body_len(),
+            f => f.frame_type().body_len(),
+        }
+    }
+
+    /// The sample of a SAMPLE or COMPACT_SAMPLE frame.
+    pub fn sample(&self) -> Option<&SampleFrame> {
+        match self {
+            Frame::Sample(s) => Some(s),
+            Frame::CompactSample(c) => Some(&c.sample),
+            _ => None,
+        }
+    }
+
+    /// The command of a COMMAND or COMPACT_COMMAND frame.
+    pub fn command(&self) -> Option<&CommandFrame> {
+        match self {
+            Frame::Command(c) | Frame::CompactCommand(c) => Some(c),
+            _ => None,
         }
     }
 }
@@ -397,6 +578,19 @@ impl W<'_> {
     fn u64(&mut self, v: u64) {
         self.0.extend_from_slice(&v.to_le_bytes())
     }
+    fn options(&mut self, o: &LinkOptions) {
+        self.u8(u8::from(o.compact_samples) | (u8::from(o.compact_commands) << 1));
+        self.u8(o.sample_encoders);
+        self.u8(o.sample_adcs);
+        self.u8(o.repeat);
+    }
+    fn sample_head(&mut self, s: &SampleFrame) {
+        self.u32(s.sequence);
+        self.u64(s.unit_time_us);
+        self.u16(s.status);
+        self.u32(s.last_command_sequence);
+        self.u32(s.command_latency_us);
+    }
 }
 
 /// Appends the raw frame (header, body, CRC; no COBS) to `out`.
@@ -409,12 +603,18 @@ pub fn encode_frame_into(frame: &Frame, out: &mut Vec<u8>) {
 pub fn encode_versioned_into(version: u8, frame: &Frame, out: &mut Vec<u8>) {
     let start = out.len();
     let ty = frame.frame_type();
+    let body_len = frame.body_len();
     out.push(version);
     out.push(ty as u8);
-    out.extend_from_slice(&(ty.body_len() as u16).to_le_bytes());
+    out.extend_from_slice(&(body_len as u16).to_le_bytes());
     let mut w = W(out);
     match frame {
-        Frame::Hello(h) => w.u32(h.requested_period_us),
+        Frame::Hello(h) => {
+            w.u32(h.requested_period_us);
+            if h.options != LinkOptions::default() {
+                w.options(&h.options);
+            }
+        }
         Frame::Info(i) => {
             w.u32(i.period_us);
             w.u32(i.min_period_us);
@@ -436,18 +636,33 @@ pub fn encode_versioned_into(version: u8, frame: &Frame, out: &mut Vec<u8>) {
             }
             w.u16(i.watchdog_ticks);
             w.u64(i.unit_time_us);
+            if i.options != LinkOptions::default() {
+                w.options(&i.options);
+            }
         }
         Frame::Sample(s) => {
-            w.u32(s.sequence);
-            w.u64(s.unit_time_us);
-            w.u16(s.status);
-            w.u32(s.last_command_sequence);
-            w.u32(s.command_latency_us);
+            w.sample_head(s);
             s.encoder.iter().for_each(|&v| w.i32(v));
             s.adc.iter().for_each(|&v| w.u16(v));
             w.u8(s.digital_in);
             s.capture_period_us.iter().for_each(|&v| w.u32(v));
             s.capture_high_us.iter().for_each(|&v| w.u32(v));
+        }
+        Frame::CompactSample(c) => {
+            let s = &c.sample;
+            w.sample_head(s);
+            w.u8(c.encoders);
+            w.u8(c.adcs);
+            for (i, &v) in s.encoder.iter().enumerate() {
+                if c.encoders & (1 << i) != 0 {
+                    w.i32(v);
+                }
+            }
+            for (i, &v) in s.adc.iter().enumerate() {
+                if c.adcs & (1 << i) != 0 {
+                    w.u16(v);
+                }
+            }
         }
         Frame::Command(c) => {
             w.u32(c.sequence);
@@ -460,8 +675,15 @@ pub fn encode_versioned_into(version: u8, frame: &Frame, out: &mut Vec<u8>) {
             w.u8(c.digital_out);
             c.frequency_hz.iter().for_each(|&v| w.u16(v));
         }
+        Frame::CompactCommand(c) => {
+            w.u32(c.sequence);
+            w.u32(c.answers_sample);
+            w.u8(c.flags);
+            w.u16(c.watchdog_ticks);
+            c.bldc.iter().for_each(|&v| w.i16(v));
+        }
     }
-    debug_assert_eq!(out.len() - start, HEADER_LEN + ty.body_len());
+    debug_assert_eq!(out.len() - start, HEADER_LEN + body_len);
     let crc = crc32fast::hash(&out[start..]);
     out.extend_from_slice(&crc.to_le_bytes());
 }
@@ -518,6 +740,37 @@ impl R<'_> {
     fn u64(&mut self) -> u64 {
         u64::from_le_bytes(self.take())
     }
+    /// [`LinkOptions`], or the offending field and value.
+    fn options(&mut self) -> Result<LinkOptions, (&'static str, i64)> {
+        let fl = self.u8();
+        let o = LinkOptions {
+            compact_samples: fl & 1 != 0,
+            compact_commands: fl & 2 != 0,
+            sample_encoders: self.u8(),
+            sample_adcs: self.u8(),
+            repeat: self.u8(),
+        };
+        if fl & !3 != 0 {
+            return Err(("options.flags", fl as i64));
+        }
+        if !o.compact_samples && (o.sample_encoders | o.sample_adcs) != 0 {
+            return Err(("options.sample_encoders", o.sample_encoders as i64));
+        }
+        if !(1..=MAX_REPEAT).contains(&o.repeat) {
+            return Err(("options.repeat", o.repeat as i64));
+        }
+        Ok(o)
+    }
+    fn sample_head(&mut self) -> SampleFrame {
+        SampleFrame {
+            sequence: self.u32(),
+            unit_time_us: self.u64(),
+            status: self.u16(),
+            last_command_sequence: self.u32(),
+            command_latency_us: self.u32(),
+            ..SampleFrame::default()
+        }
+    }
 }
 
 /// Decodes one raw frame (a UDP datagram payload, or a COBS-decoded stream block).
@@ -543,7 +796,16 @@ pub fn decode_datagram(bytes: &[u8]) -> Result<Frame, DecodeError> {
     let ty = FrameType::from_u8(data[1]).ok_or(DecodeError::UnknownType(data[1]))?;
     let stated_len = u16::from_le_bytes([data[2], data[3]]) as usize;
     let body = &data[HEADER_LEN..];
-    let expected = ty.body_len();
+    let expected = match ty {
+        FrameType::Hello if body.len() == 8 => 8,
+        FrameType::Info if body.len() == 33 => 33,
+        FrameType::CompactSample if body.len() >= COMPACT_SAMPLE_FIXED_LEN => {
+            COMPACT_SAMPLE_FIXED_LEN
+                + 4 * body[22].count_ones() as usize
+                + 2 * body[23].count_ones() as usize
+        }
+        _ => ty.body_len(),
+    };
     if stated_len != body.len() || body.len() != expected {
         return Err(DecodeError::Length {
             ty,
@@ -563,8 +825,14 @@ pub fn decode_datagram(bytes: &[u8]) -> Result<Frame, DecodeError> {
             if p != 0 && p < MIN_PERIOD_US {
                 return Err(field("requested_period_us".into(), p as i64));
             }
+            let options = if body.len() == 8 {
+                r.options().map_err(|(f, v)| field(f.into(), v))?
+            } else {
+                LinkOptions::default()
+            };
             Frame::Hello(Hello {
                 requested_period_us: p,
+                options,
             })
         }
         FrameType::Info => {
@@ -586,23 +854,69 @@ pub fn decode_datagram(bytes: &[u8]) -> Result<Frame, DecodeError> {
             if period_us == 0 {
                 return Err(field("period_us".into(), 0));
             }
+            let watchdog_ticks = r.u16();
+            let unit_time_us = r.u64();
+            let options = if body.len() == 33 {
+                r.options().map_err(|(f, v)| field(f.into(), v))?
+            } else {
+                LinkOptions::default()
+            };
             Frame::Info(Info {
                 period_us,
                 min_period_us,
                 channels: c,
-                watchdog_ticks: r.u16(),
-                unit_time_us: r.u64(),
+                watchdog_ticks,
+                unit_time_us,
+                options,
             })
         }
-        FrameType::Sample => {
-            let mut s = SampleFrame {
+        FrameType::CompactSample => {
+            let mut s = r.sample_head();
+            if s.status & !status::ALL != 0 {
+                return Err(field("status".into(), s.status as i64));
+            }
+            let encoders = r.u8();
+            let adcs = r.u8();
+            for (i, v) in s.encoder.iter_mut().enumerate() {
+                if encoders & (1 << i) != 0 {
+                    *v = r.i32();
+                }
+            }
+            for (i, v) in s.adc.iter_mut().enumerate() {
+                if adcs & (1 << i) != 0 {
+                    *v = r.u16();
+                    if *v > ADC_MAX {
+                        return Err(field(format!("adc[{i}]"), *v as i64));
+                    }
+                }
+            }
+            Frame::CompactSample(CompactSample {
+                encoders,
+                adcs,
+                sample: s,
+            })
+        }
+        FrameType::CompactCommand => {
+            let mut c = CommandFrame {
                 sequence: r.u32(),
-                unit_time_us: r.u64(),
-                status: r.u16(),
-                last_command_sequence: r.u32(),
-                command_latency_us: r.u32(),
-                ..SampleFrame::default()
+                answers_sample: r.u32(),
+                flags: r.u8(),
+                watchdog_ticks: r.u16(),
+                ..CommandFrame::default()
             };
+            if c.flags & !flags::ALL != 0 {
+                return Err(field("flags".into(), c.flags as i64));
+            }
+            for (i, v) in c.bldc.iter_mut().enumerate() {
+                *v = r.i16();
+                if *v < -DUTY_FULL_SCALE {
+                    return Err(field(format!("bldc[{i}]"), *v as i64));
+                }
+            }
+            Frame::CompactCommand(c)
+        }
+        FrameType::Sample => {
+            let mut s = r.sample_head();
             if s.status & !status::ALL != 0 {
                 return Err(field("status".into(), s.status as i64));
             }
@@ -770,6 +1084,7 @@ mod tests {
                 channels: ChannelCounts::LW_RCP02,
                 watchdog_ticks: 3,
                 unit_time_us: 0,
+                options: LinkOptions::default(),
             }),
             Frame::Sample(SampleFrame::default()),
             Frame::Command(CommandFrame::default()),
@@ -815,6 +1130,110 @@ mod tests {
     }
 
     #[test]
+    fn golden_compact_frames_and_link_options() {
+        let mut full = SampleFrame {
+            sequence: 0x0403_0201,
+            unit_time_us: 0x0C0B_0A09_0807_0605,
+            status: status::ARMED,
+            last_command_sequence: 7,
+            command_latency_us: 300,
+            digital_in: 0xFF,
+            ..SampleFrame::default()
+        };
+        full.encoder = [-1, 2, 3, 4, 5, 6, 7, 8];
+        full.adc = [1, 2, 3, 4, 5, 6, 2048, 4095];
+        let c = CompactSample::new(&full, 0b0000_0101, 0b1000_0000);
+        // Not carried: zero.
+        assert_eq!(c.sample.encoder, [-1, 0, 3, 0, 0, 0, 0, 0]);
+        assert_eq!(c.sample.adc, [0, 0, 0, 0, 0, 0, 0, 4095]);
+        assert_eq!(c.sample.digital_in, 0);
+        let d = encode_datagram(&Frame::CompactSample(c));
+        let mut expect = vec![1u8, 0x11, 34, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12];
+        expect.extend_from_slice(&[8, 0, 7, 0, 0, 0, 0x2C, 0x01, 0, 0, 0b101, 0x80]);
+        expect.extend_from_slice(&[0xFF, 0xFF, 0xFF, 0xFF, 3, 0, 0, 0, 0xFF, 0x0F]);
+        assert_eq!(&d[..d.len() - 4], &expect[..]);
+        assert_eq!(d.len(), 8 + 24 + 8 + 2);
+        assert_eq!(decode_datagram(&d), Ok(Frame::CompactSample(c)));
+        // The shipped configuration's sample: 4 encoders, 2 ADCs: 52 bytes (111 in full).
+        let c = CompactSample::new(&full, 0x0F, 0xC0);
+        assert_eq!(encode_datagram(&Frame::CompactSample(c)).len(), 52);
+        // A body that does not match its masks is a length error.
+        let mut bad = Vec::new();
+        encode_frame_into(&Frame::CompactSample(c), &mut bad);
+        bad[4 + 22] = 0x1F; // claims a fifth encoder
+        let n = bad.len();
+        let crc = crc32fast::hash(&bad[..n - 4]);
+        bad[n - 4..].copy_from_slice(&crc.to_le_bytes());
+        assert!(matches!(
+            decode_datagram(&bad),
+            Err(DecodeError::Length {
+                expected: 48,
+                got: 44,
+                ..
+            })
+        ));
+
+        // COMPACT_COMMAND: 15-byte body, BLDC duties only.
+        let cmd = CommandFrame {
+            sequence: 9,
+            answers_sample: 8,
+            flags: flags::ARM,
+            watchdog_ticks: 3,
+            bldc: [-32767, 5],
+            dac: [1, 0, 0, 0],
+            ..CommandFrame::default()
+        };
+        assert!(!fits_compact_command(&cmd));
+        let k = compact_command(&cmd);
+        assert!(fits_compact_command(&k));
+        let d = encode_datagram(&Frame::CompactCommand(k));
+        assert_eq!(d.len(), 23);
+        assert_eq!(
+            &d[..d.len() - 4],
+            &[1, 0x21, 15, 0, 9, 0, 0, 0, 8, 0, 0, 0, 1, 3, 0, 0x01, 0x80, 5, 0]
+        );
+        assert_eq!(decode_datagram(&d), Ok(Frame::CompactCommand(k)));
+
+        // HELLO: 4 bytes without options (1.0), 8 with (1.1).
+        let h = Hello {
+            requested_period_us: 1000,
+            options: LinkOptions::default(),
+        };
+        assert_eq!(encode_datagram(&Frame::Hello(h)).len(), 12);
+        let o = LinkOptions {
+            compact_samples: true,
+            sample_encoders: 0x0F,
+            sample_adcs: 0xC0,
+            compact_commands: true,
+            repeat: 2,
+        };
+        let h = Hello { options: o, ..h };
+        let d = encode_datagram(&Frame::Hello(h));
+        assert_eq!(&d[2..4], &[8, 0]);
+        assert_eq!(&d[8..12], &[3, 0x0F, 0xC0, 2]);
+        assert_eq!(decode_datagram(&d), Ok(Frame::Hello(h)));
+        // Out-of-range options are field errors.
+        for (o, name) in [
+            (LinkOptions { repeat: 0, ..o }, "options.repeat"),
+            (LinkOptions { repeat: 4, ..o }, "options.repeat"),
+            (
+                LinkOptions {
+                    compact_samples: false,
+                    ..o
+                },
+                "options.sample_encoders",
+            ),
+        ] {
+            let e = decode_datagram(&encode_datagram(&Frame::Hello(Hello { options: o, ..h })))
+                .unwrap_err();
+            assert!(
+                matches!(e, DecodeError::Field { ref field, .. } if field == name),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
     fn crc_is_the_zlib_crc32() {
         // The standard check value of CRC-32/ISO-HDLC.
         assert_eq!(crc32fast::hash(b"123456789"), 0xCBF4_3926);
@@ -853,6 +1272,7 @@ mod tests {
         assert!(decode_datagram(&encode_datagram(&Frame::Sample(s))).is_err());
         let h = Hello {
             requested_period_us: 499,
+            ..Hello::default()
         };
         assert!(decode_datagram(&encode_datagram(&Frame::Hello(h))).is_err());
     }

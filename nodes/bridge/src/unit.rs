@@ -35,8 +35,8 @@ use pendulum_msgs::io::ChannelMap;
 
 use crate::plant::{DriveChain, DrivenPlant, PlantError};
 use crate::protocol::{
-    code_to_duty, flags, status, ChannelCounts, CommandFrame, DecodeError, Frame, Hello, Info,
-    SampleFrame, MIN_PERIOD_US,
+    code_to_duty, flags, status, ChannelCounts, CommandFrame, CompactSample, DecodeError, Frame,
+    Hello, Info, LinkOptions, SampleFrame, MIN_PERIOD_US,
 };
 
 /// ADC channel of the duty monitor loopback.
@@ -130,6 +130,8 @@ pub struct VirtualUnit {
     stats: UnitStats,
     /// Sample sequence of the tick at which the last command was applied (0: none).
     last_applied_at: u32,
+    /// Link options of the session.
+    options: LinkOptions,
 }
 
 impl VirtualUnit {
@@ -184,6 +186,7 @@ impl VirtualUnit {
             latencies: Vec::new(),
             stats: UnitStats::default(),
             last_applied_at: 0,
+            options: LinkOptions::default(),
             cfg,
         })
     }
@@ -242,12 +245,31 @@ impl VirtualUnit {
         self.session_has_command = false;
         self.idle_ticks = 0;
         self.stats.sessions += 1;
+        // The virtual unit grants every option of protocol 1.1 (the decoder checked ranges).
+        self.options = h.options;
         Info {
             period_us: self.cfg.period_us,
             min_period_us: MIN_PERIOD_US,
             channels: ChannelCounts::LW_RCP02,
             watchdog_ticks: self.watchdog_ticks,
             unit_time_us: now_us,
+            options: self.options,
+        }
+    }
+
+    /// The link options of the session (granted in the last [`VirtualUnit::hello`]).
+    pub fn options(&self) -> LinkOptions {
+        self.options
+    }
+
+    /// The frame that carries `s` under the session's options: a SAMPLE, or a COMPACT_SAMPLE
+    /// with the negotiated channels. (The binary sends it [`LinkOptions::repeat`] times.)
+    pub fn sample_frame(&self, s: &SampleFrame) -> Frame {
+        let o = &self.options;
+        if o.compact_samples {
+            Frame::CompactSample(CompactSample::new(s, o.sample_encoders, o.sample_adcs))
+        } else {
+            Frame::Sample(*s)
         }
     }
 
@@ -270,7 +292,13 @@ impl VirtualUnit {
         let mut newest: Option<(CommandFrame, u64)> = None;
         for r in received {
             match &r.frame {
-                Ok(Frame::Command(c)) => newest = Some((*c, r.at_us)),
+                Ok(Frame::Command(c)) | Ok(Frame::CompactCommand(c)) => {
+                    // A repeated copy of the newest command keeps its first arrival time.
+                    newest = match newest {
+                        Some((n, at)) if n.sequence == c.sequence => Some((n, at)),
+                        _ => Some((*c, r.at_us)),
+                    };
+                }
                 Ok(other) => {
                     self.stats.rejected_frames += 1;
                     self.stats.last_error = Some(format!(
@@ -419,6 +447,47 @@ mod tests {
             frame: Ok(Frame::Command(c)),
             at_us: 0,
         }
+    }
+
+    #[test]
+    fn compact_link_options_are_granted_and_repeated_commands_count_once() {
+        let mut u = unit();
+        let o = LinkOptions {
+            compact_samples: true,
+            sample_encoders: 0x0F,
+            sample_adcs: 0x40,
+            compact_commands: true,
+            repeat: 2,
+        };
+        let info = u.hello(
+            &Hello {
+                requested_period_us: 0,
+                options: o,
+            },
+            0,
+        );
+        assert_eq!(info.options, o);
+        let s = u.tick(&[], false);
+        let Frame::CompactSample(c) = u.sample_frame(&s) else {
+            panic!("compact")
+        };
+        assert_eq!(c.sample.encoder[..4], s.encoder[..4]);
+        assert_eq!(c.sample.adc[6], s.adc[6]);
+        // The same command twice (two copies): applied once, latency from the first copy.
+        let mut a = cmd(1, 1, 0.3, flags::ARM);
+        a.at_us = 300;
+        let mut b = a.clone();
+        b.at_us = 450;
+        if let Ok(Frame::Command(c)) = b.frame {
+            b.frame = Ok(Frame::CompactCommand(crate::protocol::compact_command(&c)));
+        }
+        let s = u.tick(&[a, b], false);
+        assert!(s.status & status::ARMED != 0);
+        assert_eq!(u.stats().commands_applied, 1);
+        assert_eq!(u.latencies(), &[300]);
+        // A HELLO of protocol 1.0 ends the options.
+        u.hello(&Hello::default(), 0);
+        assert!(matches!(u.sample_frame(&s), Frame::Sample(_)));
     }
 
     #[test]

@@ -3,8 +3,9 @@
 //! same frames, resynchronisation after garbage, and no corrupted frame is ever accepted.
 
 use pendulum_bridge::protocol::{
-    self, decode_datagram, encode_datagram, encode_stream, ChannelCounts, CommandFrame,
-    DecodeError, Frame, Hello, Info, SampleFrame, StreamDecoder,
+    self, compact_command, decode_datagram, encode_datagram, encode_stream, ChannelCounts,
+    CommandFrame, CompactSample, DecodeError, Frame, Hello, Info, LinkOptions, SampleFrame,
+    StreamDecoder, MAX_REPEAT,
 };
 
 struct Rng(u64);
@@ -32,14 +33,30 @@ impl Rng {
     }
 }
 
+/// Link options of protocol 1.1: none (1.0) half of the time.
+fn random_options(r: &mut Rng) -> LinkOptions {
+    if r.below(2) == 0 {
+        return LinkOptions::default();
+    }
+    let compact_samples = r.below(2) == 0;
+    LinkOptions {
+        compact_samples,
+        sample_encoders: if compact_samples { r.next() as u8 } else { 0 },
+        sample_adcs: if compact_samples { r.next() as u8 } else { 0 },
+        compact_commands: r.below(2) == 0,
+        repeat: 1 + r.below(MAX_REPEAT as u64) as u8,
+    }
+}
+
 fn random_frame(r: &mut Rng) -> Frame {
-    match r.below(4) {
+    match r.below(6) {
         0 => Frame::Hello(Hello {
             requested_period_us: if r.below(2) == 0 {
                 0
             } else {
                 500 + r.below(1_000_000) as u32
             },
+            options: random_options(r),
         }),
         1 => Frame::Info(Info {
             period_us: 1 + r.below(1_000_000) as u32,
@@ -47,7 +64,24 @@ fn random_frame(r: &mut Rng) -> Frame {
             channels: ChannelCounts::LW_RCP02,
             watchdog_ticks: r.next() as u16,
             unit_time_us: r.next(),
+            options: random_options(r),
         }),
+        4 => match random_frame_of(r, 2) {
+            Frame::Sample(s) => {
+                Frame::CompactSample(CompactSample::new(&s, r.next() as u8, r.next() as u8))
+            }
+            _ => unreachable!(),
+        },
+        5 => match random_frame_of(r, 3) {
+            Frame::Command(c) => Frame::CompactCommand(compact_command(&c)),
+            _ => unreachable!(),
+        },
+        k => random_frame_of(r, k),
+    }
+}
+
+fn random_frame_of(r: &mut Rng, kind: u64) -> Frame {
+    match kind {
         2 => {
             let mut s = SampleFrame {
                 sequence: r.u32(),
@@ -178,10 +212,15 @@ fn corrupted_bytes_never_yield_a_wrong_frame_and_are_all_counted() {
             bytes.extend(encode_stream(f));
             ends.push(bytes.len());
         }
-        // Flip 1..=3 random bits.
+        // Flip 1..=3 random bits, in distinct bytes (two flips of one bit would cancel).
         let mut hit = vec![false; fs.len()];
+        let mut flipped = Vec::new();
         for _ in 0..1 + r.below(3) {
             let at = r.below(bytes.len() as u64) as usize;
+            if flipped.contains(&at) {
+                continue;
+            }
+            flipped.push(at);
             bytes[at] ^= 1 << r.below(8);
             let k = ends.iter().position(|&e| at < e).unwrap();
             hit[k] = true;

@@ -8,7 +8,7 @@ use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
-use pendulum_bridge::protocol::{self, decode_datagram, Frame, Hello, StreamDecoder};
+use pendulum_bridge::protocol::{self, decode_datagram, CompactSample, Frame, StreamDecoder};
 use pendulum_bridge::transport;
 use pendulum_bridge::{Bridge, BridgeConfig, DecodeError};
 use pendulum_model::Rig;
@@ -54,6 +54,22 @@ enum Writer {
 }
 
 impl Writer {
+    /// A unit command, as many times as the session's link options say (each copy a frame
+    /// of its own).
+    fn send_command(
+        &self,
+        bridge: &Bridge,
+        c: pendulum_bridge::CommandFrame,
+        buf: &mut Vec<u8>,
+    ) -> std::io::Result<()> {
+        let f = bridge.command_frame(c);
+        let mut r = Ok(());
+        for _ in 0..bridge.options().repeat.max(1) {
+            r = r.and(self.send(&f, buf));
+        }
+        r
+    }
+
     fn send(&self, f: &Frame, buf: &mut Vec<u8>) -> std::io::Result<()> {
         buf.clear();
         match self {
@@ -162,6 +178,32 @@ fn udp_thread(sock: Arc<UdpSocket>, tx: mpsc::Sender<Event>, stop: Shutdown) {
             }
         }
     }
+}
+
+/// The granted link options, for the log.
+fn describe(o: &protocol::LinkOptions) -> String {
+    let samples = if o.compact_samples {
+        format!(
+            "compact samples (encoders 0x{:02x}, ADCs 0x{:02x}, {} bytes)",
+            o.sample_encoders,
+            o.sample_adcs,
+            protocol::HEADER_LEN
+                + protocol::CRC_LEN
+                + CompactSample::new(&Default::default(), o.sample_encoders, o.sample_adcs)
+                    .body_len()
+        )
+    } else {
+        "full samples".to_string()
+    };
+    format!(
+        "{samples}, {} commands, each frame sent {}x",
+        if o.compact_commands {
+            "compact"
+        } else {
+            "full"
+        },
+        o.repeat
+    )
 }
 
 #[derive(PartialEq)]
@@ -351,9 +393,7 @@ fn run() -> anyhow::Result<()> {
     let mut version_errors = 0u64;
     let mut write_errors = 0u64;
     let sample_timeout = Duration::from_millis(sample_timeout_ms);
-    let hello = Frame::Hello(Hello {
-        requested_period_us,
-    });
+    let hello = Frame::Hello(bridge.hello(requested_period_us));
 
     while !shutdown.requested() {
         // Wake for the answer deadline, else at least every 10 ms.
@@ -405,7 +445,7 @@ fn run() -> anyhow::Result<()> {
             Some(Event::Command(c, t)) => match bridge.on_command(&c, host_us(t)) {
                 Ok(Some(f)) => {
                     if let Some(w) = &writer {
-                        if w.send(&Frame::Command(f), &mut out).is_err() {
+                        if w.send_command(&bridge, f, &mut out).is_err() {
                             write_errors += 1;
                         }
                     }
@@ -423,28 +463,34 @@ fn run() -> anyhow::Result<()> {
                 Ok(Frame::Info(info)) => match bridge.on_info(&info, requested_period_us) {
                     Ok(()) => {
                         eprintln!(
-                            "pendulum-bridge: connected: unit period {} us, {} encoders, {} ADCs, watchdog {} ticks (session {})",
+                            "pendulum-bridge: connected: unit period {} us, {} encoders, {} ADCs, watchdog {} ticks, link {} (session {})",
                             info.period_us,
                             info.channels.encoders,
                             info.channels.adcs,
                             info.watchdog_ticks,
+                            describe(&info.options),
                             bridge.stats().sessions
                         );
                         state = Link::Open(Instant::now());
                     }
                     Err(e) => eprintln!("pendulum-bridge: handshake refused: {e}"),
                 },
-                Ok(Frame::Sample(s)) => {
+                Ok(Frame::Sample(s))
+                | Ok(Frame::CompactSample(CompactSample { sample: s, .. })) => {
                     if !bridge.session_open() {
                         // Samples of a session this bridge did not open (e.g. after a restart
                         // of the bridge): ask for a new one.
                         continue;
                     }
-                    let o = bridge.on_sample(&s, host_us(at), Time::now_wall().as_nanos());
+                    state = Link::Open(Instant::now());
+                    let Some(o) =
+                        bridge.on_sample_copy(&s, host_us(at), Time::now_wall().as_nanos())
+                    else {
+                        continue; // a repeated copy
+                    };
                     if pub_tx.send(Out::Sample(Box::new(o.msg))).is_err() {
                         break;
                     }
-                    state = Link::Open(Instant::now());
                 }
                 Ok(other) => {
                     bridge.on_decode_error(&DecodeError::UnknownType(other.frame_type() as u8));
@@ -464,7 +510,7 @@ fn run() -> anyhow::Result<()> {
         let now = Instant::now();
         if let Some(f) = bridge.on_deadline(host_us(now)) {
             if let Some(w) = &writer {
-                if w.send(&Frame::Command(f), &mut out).is_err() {
+                if w.send_command(&bridge, f, &mut out).is_err() {
                     write_errors += 1;
                 }
             }
@@ -516,9 +562,10 @@ fn run() -> anyhow::Result<()> {
         })
     };
     eprintln!(
-        "pendulum-bridge: {} sessions, {} samples, {} sequence gaps, {} CRC errors, {} rejected frames ({} of another protocol version), {} late, {} bad commands, {} watchdog trips, {} overruns, {} commands sent ({} held set-points, {} stale ticks, {} samples overtaken, {} lost samples answered), {} write errors; unit-measured sample->command {}; controller loop {}",
+        "pendulum-bridge: {} sessions, {} samples ({} repeated copies dropped), {} sequence gaps, {} CRC errors, {} rejected frames ({} of another protocol version), {} late, {} bad commands, {} watchdog trips, {} overruns, {} commands sent ({} held set-points, {} stale ticks, {} samples overtaken, {} lost samples answered), {} write errors; unit-measured sample->command {}; controller loop {}",
         s.sessions,
         s.samples,
+        s.repeated_samples,
         s.sequence_gaps,
         s.corrupted_frames,
         s.rejected_frames,

@@ -310,16 +310,16 @@ fn run() -> anyhow::Result<()> {
             );
         }
         received.clear();
-        if session
-            && !send(
-                &mut link,
-                &Frame::Sample(sample),
-                &mut corrupter,
-                &mut out,
-                &mut bad_out,
-            )
-        {
-            dropped += 1;
+        if session {
+            // Protocol 1.1: compact samples and repeated copies, as negotiated.
+            let f = unit.sample_frame(&sample);
+            let mut delivered = false;
+            for _ in 0..unit.options().repeat.max(1) {
+                delivered |= send(&mut link, &f, &mut corrupter, &mut out, &mut bad_out);
+            }
+            if !delivered {
+                dropped += 1;
+            }
         }
         next_tick += period;
         if Instant::now() > next_tick + 10 * period {
