@@ -92,6 +92,12 @@ pub struct UnitStats {
     pub rejected_frames: u64,
     /// Watchdog trips.
     pub watchdog_trips: u64,
+    /// Runs of consecutive ticks without a valid command (as the watchdog counts them, once
+    /// the session has seen a command): `idle_runs[i]` is the number of runs of i + 1 ticks,
+    /// the last entry those of 8 or more.
+    pub idle_runs: [u64; 8],
+    /// Longest such run \[ticks\] (including one still going on).
+    pub longest_idle_run: u32,
     /// Handshakes answered.
     pub sessions: u64,
     /// The last rejection, as text.
@@ -334,15 +340,16 @@ impl VirtualUnit {
             }
             self.active = Some(c);
             self.session_has_command = true;
-            self.idle_ticks = 0;
+            self.end_idle_run();
             self.stats.commands_applied += 1;
             self.last_applied_at = self.seq.wrapping_add(1);
         } else if overrun {
             // A tick the unit itself was late for (and the catch-up burst after a stall of
             // its clock) gave the host no chance to answer: the count starts again after it.
-            self.idle_ticks = 0;
+            self.end_idle_run();
         } else if self.session_has_command {
             self.idle_ticks = self.idle_ticks.saturating_add(1);
+            self.stats.longest_idle_run = self.stats.longest_idle_run.max(self.idle_ticks);
             if self.watchdog_ticks > 0 && self.idle_ticks >= self.watchdog_ticks as u32 {
                 if !self.tripped {
                     self.stats.watchdog_trips += 1;
@@ -404,6 +411,17 @@ impl VirtualUnit {
         self.k += 1;
         self.stats.ticks += 1;
         s
+    }
+}
+
+impl VirtualUnit {
+    /// The idle count restarts: record the run that ended.
+    fn end_idle_run(&mut self) {
+        if self.idle_ticks > 0 {
+            let i = (self.idle_ticks as usize).min(8) - 1;
+            self.stats.idle_runs[i] += 1;
+        }
+        self.idle_ticks = 0;
     }
 }
 

@@ -180,6 +180,72 @@ fn udp_thread(sock: Arc<UdpSocket>, tx: mpsc::Sender<Event>, stop: Shutdown) {
     }
 }
 
+/// Gaps between successive unit commands sent, on the host clock: where a unit-side run of
+/// ticks without a command starts (the bridge did not send, or the kernel did not deliver).
+#[derive(Default)]
+struct SendGaps {
+    last: Option<Instant>,
+    /// Gaps of < 1.5, 1.5..2.5, 2.5..3.5, >= 3.5 periods.
+    hist: [u64; 4],
+    max_us: u64,
+    logged: u32,
+}
+
+impl SendGaps {
+    fn sent(&mut self, at: Instant, period_us: u32, answers: u32) {
+        if let Some(l) = self.last {
+            let us = at.saturating_duration_since(l).as_micros() as u64;
+            let periods = us as f64 / period_us.max(1) as f64;
+            let i = if periods < 1.5 {
+                0
+            } else if periods < 2.5 {
+                1
+            } else if periods < 3.5 {
+                2
+            } else {
+                3
+            };
+            self.hist[i] += 1;
+            self.max_us = self.max_us.max(us);
+            if i >= 2 && self.logged < 20 {
+                self.logged += 1;
+                eprintln!(
+                    "pendulum-bridge: {us} us without a command sent to the unit (before the answer to sample {answers})"
+                );
+            }
+        }
+        self.last = Some(at);
+    }
+}
+
+/// A histogram of durations: < 250, 250..1000, 1000..3000, >= 3000 µs.
+#[derive(Default)]
+struct Spread {
+    hist: [u64; 4],
+    max_us: u64,
+}
+
+impl Spread {
+    fn add(&mut self, d: Duration) {
+        let us = d.as_micros() as u64;
+        self.hist[match us {
+            0..250 => 0,
+            250..1000 => 1,
+            1000..3000 => 2,
+            _ => 3,
+        }] += 1;
+        self.max_us = self.max_us.max(us);
+    }
+}
+
+#[derive(Default)]
+struct Timing {
+    wake_late: Spread,
+    hop: Spread,
+    busy: Spread,
+    send: Spread,
+}
+
 /// The granted link options, for the log.
 fn describe(o: &protocol::LinkOptions) -> String {
     let samples = if o.compact_samples {
@@ -392,6 +458,8 @@ fn run() -> anyhow::Result<()> {
     let mut last_diag = Instant::now();
     let mut version_errors = 0u64;
     let mut write_errors = 0u64;
+    let mut gaps = SendGaps::default();
+    let mut timing = Timing::default();
     let sample_timeout = Duration::from_millis(sample_timeout_ms);
     let hello = Frame::Hello(bridge.hello(requested_period_us));
 
@@ -409,6 +477,17 @@ fn run() -> anyhow::Result<()> {
         };
         frames.clear();
         let mut at = Instant::now();
+        // Scheduling of the answer path: how late a deadline wake-up is, how long an event
+        // waits between the link or command thread and this one.
+        match &ev {
+            None => timing
+                .wake_late
+                .add(at.saturating_duration_since(now + wait)),
+            Some(Event::Datagram(_, t)) | Some(Event::Bytes(_, t)) | Some(Event::Command(_, t)) => {
+                timing.hop.add(at.saturating_duration_since(*t))
+            }
+            _ => {}
+        }
         match ev {
             None => {}
             Some(Event::Connected(w, name)) => {
@@ -445,9 +524,12 @@ fn run() -> anyhow::Result<()> {
             Some(Event::Command(c, t)) => match bridge.on_command(&c, host_us(t)) {
                 Ok(Some(f)) => {
                     if let Some(w) = &writer {
+                        let t0 = Instant::now();
                         if w.send_command(&bridge, f, &mut out).is_err() {
                             write_errors += 1;
                         }
+                        timing.send.add(t0.elapsed());
+                        gaps.sent(Instant::now(), bridge.period_us(), f.answers_sample);
                     }
                 }
                 Ok(None) => {}
@@ -510,9 +592,12 @@ fn run() -> anyhow::Result<()> {
         let now = Instant::now();
         if let Some(f) = bridge.on_deadline(host_us(now)) {
             if let Some(w) = &writer {
+                let t0 = Instant::now();
                 if w.send_command(&bridge, f, &mut out).is_err() {
                     write_errors += 1;
                 }
+                timing.send.add(t0.elapsed());
+                gaps.sent(Instant::now(), bridge.period_us(), f.answers_sample);
             }
         }
         // Handshake retries and the silent-unit timeout.
@@ -541,6 +626,7 @@ fn run() -> anyhow::Result<()> {
             let d = bridge.diagnostics(Time::now_wall(), &hardware_id);
             let _ = pub_tx.send(Out::Diag(Box::new(d)));
         }
+        timing.busy.add(at.elapsed());
     }
 
     let _ = pub_tx.send(Out::Diag(Box::new(
@@ -582,6 +668,21 @@ fn run() -> anyhow::Result<()> {
         write_errors,
         fmt(bridge.unit_latency()),
         fmt(bridge.controller_latency())
+    );
+    eprintln!(
+        "pendulum-bridge: answer path (< 250, 250-1000, 1000-3000, >= 3000 us): deadline wake-up late {:?} (max {} us), link/command thread -> main thread {:?} (max {} us), main loop busy {:?} (max {} us), of which sending a command {:?} (max {} us)",
+        timing.wake_late.hist,
+        timing.wake_late.max_us,
+        timing.hop.hist,
+        timing.hop.max_us,
+        timing.busy.hist,
+        timing.busy.max_us,
+        timing.send.hist,
+        timing.send.max_us
+    );
+    eprintln!(
+        "pendulum-bridge: gaps between commands sent (< 1.5, 1.5-2.5, 2.5-3.5, >= 3.5 periods): {:?}, longest {} us",
+        gaps.hist, gaps.max_us
     );
     if let Some(p) = latency_out {
         let text: String = bridge

@@ -199,6 +199,9 @@ fn run() -> anyhow::Result<()> {
     // Largest |y| [m] and |θ_i| [deg] from 5 s after the release on (the balance check).
     let mut max_after_5s: Option<(f64, Vec<f64>)> = None;
     let mut worst_late = Duration::ZERO;
+    let mut idle_logged = 0u32;
+    // Lateness of the ticks [us]: < 100, 100..250, 250..500, 500..1000, 1000..3000, >= 3000.
+    let mut late_hist = [0u64; 6];
 
     let send =
         |link: &mut Link, f: &Frame, c: &mut Corrupter, out: &mut Vec<u8>, bad: &mut u64| -> bool {
@@ -291,12 +294,31 @@ fn run() -> anyhow::Result<()> {
         let tick_at = Instant::now();
         let late = tick_at.saturating_duration_since(next_tick);
         worst_late = worst_late.max(late);
+        let lu = late.as_micros();
+        late_hist[match lu {
+            0..100 => 0,
+            100..250 => 1,
+            250..500 => 2,
+            500..1000 => 3,
+            1000..3000 => 4,
+            _ => 5,
+        }] += 1;
         let overrun = late > period / 2;
         if overrun {
             overruns += 1;
         }
         let was_tripped = unit.tripped();
+        let runs_before = unit.stats().idle_runs;
         let sample = unit.tick(&received, overrun);
+        let runs = unit.stats().idle_runs;
+        if runs[2..] != runs_before[2..] && idle_logged < 20 {
+            idle_logged += 1;
+            eprintln!(
+                "pendulum-vunit: a run of >= 3 ticks without a command ended at sample {} (this tick {} us late)",
+                sample.sequence,
+                late.as_micros()
+            );
+        }
         last_tick = (sample.unit_time_us, tick_at);
         if unit.tripped() != was_tripped {
             eprintln!(
@@ -375,6 +397,13 @@ fn run() -> anyhow::Result<()> {
         pct(0.99),
         lat.last().copied().unwrap_or(0),
         lat.len()
+    );
+    eprintln!(
+        "pendulum-vunit: tick lateness (< 100, 100-250, 250-500, 500-1000, 1000-3000, >= 3000 us): {late_hist:?}"
+    );
+    eprintln!(
+        "pendulum-vunit: runs of ticks without a command (1, 2, .., 7, >=8 ticks): {:?}, longest {}",
+        s.idle_runs, s.longest_idle_run
     );
     if corrupt > 0.0 {
         eprintln!(
