@@ -33,8 +33,12 @@ link:                            # protocol 1.1 link options asked for in HELLO 
 # UDP, 8 s): full frames sent once deliver 32 % of the samples and the pendulum falls; compact
 # frames once 59 % (falls); compact twice 82 % (max |theta| 0.44 deg after 5 s); three times
 # 92 % (0.43 deg). A unit of protocol 1.0 drops a HELLO with options: use `link: {}` for one.
-# watchdog_ticks: 20 ticks is 20 ms at 1 kHz, 10 ms at 2 kHz. With 3 ticks the balance runs on
-# the project's 2-core VMs trip the watchdog now and then: the kernel delivers pty and loopback
-# UDP data in kworker/softirq context, which ordinary load delays by several ms even when the
-# bridge and the unit run SCHED_FIFO (measured: launch-scripts/balance-hil with a 3-tick
-# config). On a lab PC with a real-time kernel 3 ticks is the number to use.
+# watchdog_ticks: 20 ticks is 20 ms at 1 kHz, 10 ms at 2 kHz. On the project's 2-core VMs (a
+# kernel running "Dynamic Preempt: none") a SCHED_FIFO thread is now and then held off the CPU
+# for 3-10 ms, the bridge's answer path as well as the unit's clock: measured with
+# launch-scripts/balance-hil (20 s, no corruption, a watchdog too long to trip, the lead's jobs
+# running): 3-10 runs of >= 3 ticks without a command per 20 s at the unit, up to 5 of >= 8
+# ticks; the bridge sent no command for up to 10.4 ms; ticks of the unit itself >= 3 ms late:
+# 13-25 per 20 000. 3 ticks would trip a balance run every few seconds there; at 1 % byte
+# corruption a command is also lost with 4 % (two 23-byte copies), 3 in a row with 7e-5 per
+# tick. On a lab PC with a preemptible (PREEMPT_RT) kernel 3 ticks is the number to use.

@@ -805,8 +805,10 @@ mod tests {
             b.command_frame(CommandFrame::default()),
             Frame::CompactCommand(_)
         ));
-        let mut c = CommandFrame::default();
-        c.digital_out = 1;
+        let c = CommandFrame {
+            digital_out: 1,
+            ..CommandFrame::default()
+        };
         assert!(
             matches!(b.command_frame(c), Frame::Command(_)),
             "lossless only"

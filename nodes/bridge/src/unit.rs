@@ -509,6 +509,27 @@ mod tests {
     }
 
     #[test]
+    fn idle_runs_are_counted_as_the_watchdog_sees_them() {
+        let mut u = unit();
+        u.hello(&Hello::default(), 0);
+        u.tick(&[], false); // before any command: not counted
+        u.tick(&[cmd(1, 1, 0.0, flags::ARM)], false);
+        u.tick(&[], false);
+        u.tick(&[cmd(2, 2, 0.0, flags::ARM)], false); // a run of 1
+        u.tick(&[], false);
+        u.tick(&[], false);
+        u.tick(&[], true); // the unit's own overrun ends the count: a run of 2
+        u.tick(&[], false);
+        u.tick(&[], false);
+        u.tick(&[], false);
+        u.tick(&[cmd(3, 9, 0.0, flags::ARM)], false); // a run of 3 (and a trip)
+        let st = u.stats();
+        assert_eq!(st.idle_runs, [1, 1, 1, 0, 0, 0, 0, 0]);
+        assert_eq!(st.longest_idle_run, 3);
+        assert_eq!(st.watchdog_trips, 1);
+    }
+
+    #[test]
     fn watchdog_trips_after_three_idle_ticks_and_latches_until_cleared() {
         let mut u = unit();
         u.hello(&Hello::default(), 0);

@@ -638,6 +638,21 @@ fn run() -> anyhow::Result<()> {
         Ok(Err(e)) => eprintln!("pendulum-bridge: {e:#}"),
         Err(_) => eprintln!("pendulum-bridge: the publisher thread panicked"),
     }
+    eprintln!(
+        "pendulum-bridge: answer path (< 250, 250-1000, 1000-3000, >= 3000 us): deadline wake-up late {:?} (max {} us), link/command thread -> main thread {:?} (max {} us), main loop busy {:?} (max {} us), of which sending a command {:?} (max {} us)",
+        timing.wake_late.hist,
+        timing.wake_late.max_us,
+        timing.hop.hist,
+        timing.hop.max_us,
+        timing.busy.hist,
+        timing.busy.max_us,
+        timing.send.hist,
+        timing.send.max_us
+    );
+    eprintln!(
+        "pendulum-bridge: gaps between commands sent (< 1.5, 1.5-2.5, 2.5-3.5, >= 3.5 periods): {:?}, longest {} us",
+        gaps.hist, gaps.max_us
+    );
     let s = bridge.stats();
     let fmt = |l: &pendulum_bridge::Latencies| {
         l.percentiles().map_or("n/a".to_string(), |p| {
@@ -668,21 +683,6 @@ fn run() -> anyhow::Result<()> {
         write_errors,
         fmt(bridge.unit_latency()),
         fmt(bridge.controller_latency())
-    );
-    eprintln!(
-        "pendulum-bridge: answer path (< 250, 250-1000, 1000-3000, >= 3000 us): deadline wake-up late {:?} (max {} us), link/command thread -> main thread {:?} (max {} us), main loop busy {:?} (max {} us), of which sending a command {:?} (max {} us)",
-        timing.wake_late.hist,
-        timing.wake_late.max_us,
-        timing.hop.hist,
-        timing.hop.max_us,
-        timing.busy.hist,
-        timing.busy.max_us,
-        timing.send.hist,
-        timing.send.max_us
-    );
-    eprintln!(
-        "pendulum-bridge: gaps between commands sent (< 1.5, 1.5-2.5, 2.5-3.5, >= 3.5 periods): {:?}, longest {} us",
-        gaps.hist, gaps.max_us
     );
     if let Some(p) = latency_out {
         let text: String = bridge

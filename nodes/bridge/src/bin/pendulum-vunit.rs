@@ -370,6 +370,14 @@ fn run() -> anyhow::Result<()> {
         }
     }
 
+    eprintln!(
+        "pendulum-vunit: tick lateness (< 100, 100-250, 250-500, 500-1000, 1000-3000, >= 3000 us): {late_hist:?}"
+    );
+    eprintln!(
+        "pendulum-vunit: runs of ticks without a command (1, 2, .., 7, >=8 ticks): {:?}, longest {}",
+        unit.stats().idle_runs,
+        unit.stats().longest_idle_run
+    );
     let s = unit.stats();
     let mut lat = unit.latencies().to_vec();
     lat.sort_unstable();
@@ -397,13 +405,6 @@ fn run() -> anyhow::Result<()> {
         pct(0.99),
         lat.last().copied().unwrap_or(0),
         lat.len()
-    );
-    eprintln!(
-        "pendulum-vunit: tick lateness (< 100, 100-250, 250-500, 500-1000, 1000-3000, >= 3000 us): {late_hist:?}"
-    );
-    eprintln!(
-        "pendulum-vunit: runs of ticks without a command (1, 2, .., 7, >=8 ticks): {:?}, longest {}",
-        s.idle_runs, s.longest_idle_run
     );
     if corrupt > 0.0 {
         eprintln!(
