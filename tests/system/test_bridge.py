@@ -22,11 +22,12 @@ TRIPPED, ARMED = 1, 8
 FLAG_ARM, FLAG_CLEAR = 1, 2
 DUTY_ADC = 6  # the virtual unit's applied-duty monitor (2048 = zero)
 # The watchdog of the fault test [ticks]. The issue asks for 3; on the project's 2-core VMs
-# (kernel with "Dynamic Preempt: none") the bridge's SCHED_FIFO answer path is now and then
-# held off the CPU for 3-10 ms while the unit ticks on time, so that 3 ticks trip before the
-# kill in about 1 run in 10-20 (measured: 18 of 19 runs of this test alone passed, 1 of 1 in
-# a `-k bridge` run failed; the bridge logged e.g. "4342 us without a command sent" right
-# before the spurious trip). 5 ticks passed every run (6 of 6). Run the 3-tick check with
+# (guest kernel "Dynamic Preempt: none", 1-1.2 % of the vCPU time stolen by the host) the
+# bridge's SCHED_FIFO answer path is now and then off the CPU for 3-10 ms while the unit ticks
+# on time, and a spurious trip before the kill fails the test: measured 3 ticks: 18 of 19
+# runs of this test alone passed with the lead's jobs running, 0 of 1 in a `-k bridge` run;
+# 5 ticks: 14 of 15 alone, 3 of 3 in `-k bridge` runs (the bridge logged e.g. "4342 us without
+# a command sent" right before a spurious trip). Run the 3-tick check with
 # PENDULUM_WATCHDOG_TICKS=3. The set-point hold is the shipped 100 ms: with 10 ms a DDS stall
 # of the controller's commands (10-20 ms seen under load) made the bridge go silent on purpose
 # and trip the watchdog before the kill.
