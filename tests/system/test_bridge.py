@@ -25,8 +25,8 @@ DUTY_ADC = 6  # the virtual unit's applied-duty monitor (2048 = zero)
 # (guest kernel "Dynamic Preempt: none", 1-1.2 % of the vCPU time stolen by the host) the
 # bridge's SCHED_FIFO answer path is now and then off the CPU for 3-10 ms while the unit ticks
 # on time, and a spurious trip before the kill fails the test: measured 3 ticks: 18 of 19
-# runs of this test alone passed with the lead's jobs running, 0 of 1 in a `-k bridge` run;
-# 5 ticks: 14 of 15 alone, 3 of 3 in `-k bridge` runs (the bridge logged e.g. "4342 us without
+# runs of this test alone passed with the lead's jobs running, 1 of 2 in `-k bridge` runs;
+# 5 ticks: 14 of 15 alone, 2 of 2 in `-k bridge` runs (the bridge logged e.g. "4342 us without
 # a command sent" right before a spurious trip). Run the 3-tick check with
 # PENDULUM_WATCHDOG_TICKS=3. The set-point hold is the shipped 100 ms: with 10 ms a DDS stall
 # of the controller's commands (10-20 ms seen under load) made the bridge go silent on purpose
