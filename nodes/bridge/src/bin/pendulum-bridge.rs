@@ -8,7 +8,7 @@ use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
-use pendulum_bridge::protocol::{self, decode_datagram, Frame, Hello, StreamDecoder};
+use pendulum_bridge::protocol::{self, decode_datagram, CompactSample, Frame, StreamDecoder};
 use pendulum_bridge::transport;
 use pendulum_bridge::{Bridge, BridgeConfig, DecodeError};
 use pendulum_model::Rig;
@@ -54,6 +54,22 @@ enum Writer {
 }
 
 impl Writer {
+    /// A unit command, as many times as the session's link options say (each copy a frame
+    /// of its own).
+    fn send_command(
+        &self,
+        bridge: &Bridge,
+        c: pendulum_bridge::CommandFrame,
+        buf: &mut Vec<u8>,
+    ) -> std::io::Result<()> {
+        let f = bridge.command_frame(c);
+        let mut r = Ok(());
+        for _ in 0..bridge.options().repeat.max(1) {
+            r = r.and(self.send(&f, buf));
+        }
+        r
+    }
+
     fn send(&self, f: &Frame, buf: &mut Vec<u8>) -> std::io::Result<()> {
         buf.clear();
         match self {
@@ -162,6 +178,98 @@ fn udp_thread(sock: Arc<UdpSocket>, tx: mpsc::Sender<Event>, stop: Shutdown) {
             }
         }
     }
+}
+
+/// Gaps between successive unit commands sent, on the host clock: where a unit-side run of
+/// ticks without a command starts (the bridge did not send, or the kernel did not deliver).
+#[derive(Default)]
+struct SendGaps {
+    last: Option<Instant>,
+    /// Gaps of < 1.5, 1.5..2.5, 2.5..3.5, >= 3.5 periods.
+    hist: [u64; 4],
+    max_us: u64,
+    logged: u32,
+}
+
+impl SendGaps {
+    fn sent(&mut self, at: Instant, period_us: u32, answers: u32) {
+        if let Some(l) = self.last {
+            let us = at.saturating_duration_since(l).as_micros() as u64;
+            let periods = us as f64 / period_us.max(1) as f64;
+            let i = if periods < 1.5 {
+                0
+            } else if periods < 2.5 {
+                1
+            } else if periods < 3.5 {
+                2
+            } else {
+                3
+            };
+            self.hist[i] += 1;
+            self.max_us = self.max_us.max(us);
+            if i >= 2 && self.logged < 20 {
+                self.logged += 1;
+                eprintln!(
+                    "pendulum-bridge: {us} us without a command sent to the unit (before the answer to sample {answers})"
+                );
+            }
+        }
+        self.last = Some(at);
+    }
+}
+
+/// A histogram of durations: < 250, 250..1000, 1000..3000, >= 3000 µs.
+#[derive(Default)]
+struct Spread {
+    hist: [u64; 4],
+    max_us: u64,
+}
+
+impl Spread {
+    fn add(&mut self, d: Duration) {
+        let us = d.as_micros() as u64;
+        self.hist[match us {
+            0..250 => 0,
+            250..1000 => 1,
+            1000..3000 => 2,
+            _ => 3,
+        }] += 1;
+        self.max_us = self.max_us.max(us);
+    }
+}
+
+#[derive(Default)]
+struct Timing {
+    wake_late: Spread,
+    hop: Spread,
+    busy: Spread,
+    send: Spread,
+}
+
+/// The granted link options, for the log.
+fn describe(o: &protocol::LinkOptions) -> String {
+    let samples = if o.compact_samples {
+        format!(
+            "compact samples (encoders 0x{:02x}, ADCs 0x{:02x}, {} bytes)",
+            o.sample_encoders,
+            o.sample_adcs,
+            protocol::HEADER_LEN
+                + protocol::CRC_LEN
+                + CompactSample::new(&Default::default(), o.sample_encoders, o.sample_adcs)
+                    .body_len()
+        )
+    } else {
+        "full samples".to_string()
+    };
+    format!(
+        "{samples}, {} commands, each frame sent {}x",
+        if o.compact_commands {
+            "compact"
+        } else {
+            "full"
+        },
+        o.repeat
+    )
 }
 
 #[derive(PartialEq)]
@@ -350,10 +458,10 @@ fn run() -> anyhow::Result<()> {
     let mut last_diag = Instant::now();
     let mut version_errors = 0u64;
     let mut write_errors = 0u64;
+    let mut gaps = SendGaps::default();
+    let mut timing = Timing::default();
     let sample_timeout = Duration::from_millis(sample_timeout_ms);
-    let hello = Frame::Hello(Hello {
-        requested_period_us,
-    });
+    let hello = Frame::Hello(bridge.hello(requested_period_us));
 
     while !shutdown.requested() {
         // Wake for the answer deadline, else at least every 10 ms.
@@ -369,6 +477,17 @@ fn run() -> anyhow::Result<()> {
         };
         frames.clear();
         let mut at = Instant::now();
+        // Scheduling of the answer path: how late a deadline wake-up is, how long an event
+        // waits between the link or command thread and this one.
+        match &ev {
+            None => timing
+                .wake_late
+                .add(at.saturating_duration_since(now + wait)),
+            Some(Event::Datagram(_, t)) | Some(Event::Bytes(_, t)) | Some(Event::Command(_, t)) => {
+                timing.hop.add(at.saturating_duration_since(*t))
+            }
+            _ => {}
+        }
         match ev {
             None => {}
             Some(Event::Connected(w, name)) => {
@@ -405,9 +524,12 @@ fn run() -> anyhow::Result<()> {
             Some(Event::Command(c, t)) => match bridge.on_command(&c, host_us(t)) {
                 Ok(Some(f)) => {
                     if let Some(w) = &writer {
-                        if w.send(&Frame::Command(f), &mut out).is_err() {
+                        let t0 = Instant::now();
+                        if w.send_command(&bridge, f, &mut out).is_err() {
                             write_errors += 1;
                         }
+                        timing.send.add(t0.elapsed());
+                        gaps.sent(Instant::now(), bridge.period_us(), f.answers_sample);
                     }
                 }
                 Ok(None) => {}
@@ -423,28 +545,34 @@ fn run() -> anyhow::Result<()> {
                 Ok(Frame::Info(info)) => match bridge.on_info(&info, requested_period_us) {
                     Ok(()) => {
                         eprintln!(
-                            "pendulum-bridge: connected: unit period {} us, {} encoders, {} ADCs, watchdog {} ticks (session {})",
+                            "pendulum-bridge: connected: unit period {} us, {} encoders, {} ADCs, watchdog {} ticks, link {} (session {})",
                             info.period_us,
                             info.channels.encoders,
                             info.channels.adcs,
                             info.watchdog_ticks,
+                            describe(&info.options),
                             bridge.stats().sessions
                         );
                         state = Link::Open(Instant::now());
                     }
                     Err(e) => eprintln!("pendulum-bridge: handshake refused: {e}"),
                 },
-                Ok(Frame::Sample(s)) => {
+                Ok(Frame::Sample(s))
+                | Ok(Frame::CompactSample(CompactSample { sample: s, .. })) => {
                     if !bridge.session_open() {
                         // Samples of a session this bridge did not open (e.g. after a restart
                         // of the bridge): ask for a new one.
                         continue;
                     }
-                    let o = bridge.on_sample(&s, host_us(at), Time::now_wall().as_nanos());
+                    state = Link::Open(Instant::now());
+                    let Some(o) =
+                        bridge.on_sample_copy(&s, host_us(at), Time::now_wall().as_nanos())
+                    else {
+                        continue; // a repeated copy
+                    };
                     if pub_tx.send(Out::Sample(Box::new(o.msg))).is_err() {
                         break;
                     }
-                    state = Link::Open(Instant::now());
                 }
                 Ok(other) => {
                     bridge.on_decode_error(&DecodeError::UnknownType(other.frame_type() as u8));
@@ -464,9 +592,12 @@ fn run() -> anyhow::Result<()> {
         let now = Instant::now();
         if let Some(f) = bridge.on_deadline(host_us(now)) {
             if let Some(w) = &writer {
-                if w.send(&Frame::Command(f), &mut out).is_err() {
+                let t0 = Instant::now();
+                if w.send_command(&bridge, f, &mut out).is_err() {
                     write_errors += 1;
                 }
+                timing.send.add(t0.elapsed());
+                gaps.sent(Instant::now(), bridge.period_us(), f.answers_sample);
             }
         }
         // Handshake retries and the silent-unit timeout.
@@ -495,6 +626,7 @@ fn run() -> anyhow::Result<()> {
             let d = bridge.diagnostics(Time::now_wall(), &hardware_id);
             let _ = pub_tx.send(Out::Diag(Box::new(d)));
         }
+        timing.busy.add(at.elapsed());
     }
 
     let _ = pub_tx.send(Out::Diag(Box::new(
@@ -506,6 +638,21 @@ fn run() -> anyhow::Result<()> {
         Ok(Err(e)) => eprintln!("pendulum-bridge: {e:#}"),
         Err(_) => eprintln!("pendulum-bridge: the publisher thread panicked"),
     }
+    eprintln!(
+        "pendulum-bridge: answer path (< 250, 250-1000, 1000-3000, >= 3000 us): deadline wake-up late {:?} (max {} us), link/command thread -> main thread {:?} (max {} us), main loop busy {:?} (max {} us), of which sending a command {:?} (max {} us)",
+        timing.wake_late.hist,
+        timing.wake_late.max_us,
+        timing.hop.hist,
+        timing.hop.max_us,
+        timing.busy.hist,
+        timing.busy.max_us,
+        timing.send.hist,
+        timing.send.max_us
+    );
+    eprintln!(
+        "pendulum-bridge: gaps between commands sent (< 1.5, 1.5-2.5, 2.5-3.5, >= 3.5 periods): {:?}, longest {} us",
+        gaps.hist, gaps.max_us
+    );
     let s = bridge.stats();
     let fmt = |l: &pendulum_bridge::Latencies| {
         l.percentiles().map_or("n/a".to_string(), |p| {
@@ -516,9 +663,10 @@ fn run() -> anyhow::Result<()> {
         })
     };
     eprintln!(
-        "pendulum-bridge: {} sessions, {} samples, {} sequence gaps, {} CRC errors, {} rejected frames ({} of another protocol version), {} late, {} bad commands, {} watchdog trips, {} overruns, {} commands sent ({} held set-points, {} stale ticks, {} samples overtaken, {} lost samples answered), {} write errors; unit-measured sample->command {}; controller loop {}",
+        "pendulum-bridge: {} sessions, {} samples ({} repeated copies dropped), {} sequence gaps, {} CRC errors, {} rejected frames ({} of another protocol version), {} late, {} bad commands, {} watchdog trips, {} overruns, {} commands sent ({} held set-points, {} stale ticks, {} samples overtaken, {} lost samples answered), {} write errors; unit-measured sample->command {}; controller loop {}",
         s.sessions,
         s.samples,
+        s.repeated_samples,
         s.sequence_gaps,
         s.corrupted_frames,
         s.rejected_frames,

@@ -199,6 +199,9 @@ fn run() -> anyhow::Result<()> {
     // Largest |y| [m] and |θ_i| [deg] from 5 s after the release on (the balance check).
     let mut max_after_5s: Option<(f64, Vec<f64>)> = None;
     let mut worst_late = Duration::ZERO;
+    let mut idle_logged = 0u32;
+    // Lateness of the ticks [us]: < 100, 100..250, 250..500, 500..1000, 1000..3000, >= 3000.
+    let mut late_hist = [0u64; 6];
 
     let send =
         |link: &mut Link, f: &Frame, c: &mut Corrupter, out: &mut Vec<u8>, bad: &mut u64| -> bool {
@@ -291,12 +294,31 @@ fn run() -> anyhow::Result<()> {
         let tick_at = Instant::now();
         let late = tick_at.saturating_duration_since(next_tick);
         worst_late = worst_late.max(late);
+        let lu = late.as_micros();
+        late_hist[match lu {
+            0..100 => 0,
+            100..250 => 1,
+            250..500 => 2,
+            500..1000 => 3,
+            1000..3000 => 4,
+            _ => 5,
+        }] += 1;
         let overrun = late > period / 2;
         if overrun {
             overruns += 1;
         }
         let was_tripped = unit.tripped();
+        let runs_before = unit.stats().idle_runs;
         let sample = unit.tick(&received, overrun);
+        let runs = unit.stats().idle_runs;
+        if runs[2..] != runs_before[2..] && idle_logged < 20 {
+            idle_logged += 1;
+            eprintln!(
+                "pendulum-vunit: a run of >= 3 ticks without a command ended at sample {} (this tick {} us late)",
+                sample.sequence,
+                late.as_micros()
+            );
+        }
         last_tick = (sample.unit_time_us, tick_at);
         if unit.tripped() != was_tripped {
             eprintln!(
@@ -310,16 +332,16 @@ fn run() -> anyhow::Result<()> {
             );
         }
         received.clear();
-        if session
-            && !send(
-                &mut link,
-                &Frame::Sample(sample),
-                &mut corrupter,
-                &mut out,
-                &mut bad_out,
-            )
-        {
-            dropped += 1;
+        if session {
+            // Protocol 1.1: compact samples and repeated copies, as negotiated.
+            let f = unit.sample_frame(&sample);
+            let mut delivered = false;
+            for _ in 0..unit.options().repeat.max(1) {
+                delivered |= send(&mut link, &f, &mut corrupter, &mut out, &mut bad_out);
+            }
+            if !delivered {
+                dropped += 1;
+            }
         }
         next_tick += period;
         if Instant::now() > next_tick + 10 * period {
@@ -348,6 +370,14 @@ fn run() -> anyhow::Result<()> {
         }
     }
 
+    eprintln!(
+        "pendulum-vunit: tick lateness (< 100, 100-250, 250-500, 500-1000, 1000-3000, >= 3000 us): {late_hist:?}"
+    );
+    eprintln!(
+        "pendulum-vunit: runs of ticks without a command (1, 2, .., 7, >=8 ticks): {:?}, longest {}",
+        unit.stats().idle_runs,
+        unit.stats().longest_idle_run
+    );
     let s = unit.stats();
     let mut lat = unit.latencies().to_vec();
     lat.sort_unstable();
