@@ -19,6 +19,9 @@ def test_triple_pendulum_swings_up_and_the_run_compares_with_its_plan(tmp_path):
     # and both attempts are reported.
     attempts = []
     for attempt in range(2):
+        if attempt:  # keep the first run's files, under another name
+            for p in tmp_path.glob("swing.*"):
+                p.rename(tmp_path / p.name.replace("swing.", "swing-stalled.", 1))
         r = subprocess.run([str(harness.ROOT / "launch-scripts" / "swingup-sim")], env=env,
                            cwd=harness.ROOT, capture_output=True, text=True, timeout=300)
         out = r.stdout + r.stderr
