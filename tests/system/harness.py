@@ -27,6 +27,21 @@ os.environ.setdefault(
 _domains = itertools.count(int(os.environ.get("PENDULUM_TEST_DOMAIN_BASE", "40")))
 
 
+def run_script(args, env, timeout):
+    """Runs a launch script in its own process group, like subprocess.run(capture_output,
+    text); on a timeout the whole group is killed (the script's SIGKILL alone would leave
+    its node processes running, at real-time priority, into the next tests)."""
+    p = subprocess.Popen([str(a) for a in args], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.communicate()
+        raise
+    return subprocess.CompletedProcess(p.args, p.returncode, out, err)
+
+
 def in_netns() -> bool:
     return os.environ.get("PENDULUM_IN_NETNS") == "1"
 

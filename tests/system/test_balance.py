@@ -19,8 +19,7 @@ def run_balance(tmp_path, run_id, **env):
     e = dict(os.environ, RUN_ID=run_id, BAGS_DIR=str(tmp_path), PENDULUM_BUILT="1",
              ROS_DOMAIN_ID=str(harness.new_domain()))
     e.update({k: str(v) for k, v in env.items()})
-    r = subprocess.run([str(harness.ROOT / "launch-scripts" / "balance-sim")], env=e,
-                       cwd=harness.ROOT, capture_output=True, text=True, timeout=300)
+    r = harness.run_script([harness.ROOT / "launch-scripts" / "balance-sim"], env=e, timeout=300)
     return r, tmp_path / f"{run_id}.mcap"
 
 

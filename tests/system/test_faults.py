@@ -20,8 +20,7 @@ def test_dead_estimator_mid_swingup_gives_a_safe_stop_within_5_ms(tmp_path):
     env = dict(os.environ, RUN_ID="fault", BAGS_DIR=str(tmp_path), PENDULUM_BUILT="1",
                ROS_DOMAIN_ID=str(harness.new_domain()), PENDULUM_PLAN_CACHE=str(tmp_path / "cache"),
                LOCKSTEP="1", ESTIMATOR_FAULT_AT="1.5", STATE_TIMEOUT_MS="5", CHECK_RESULT="0")
-    r = subprocess.run([str(harness.ROOT / "launch-scripts" / "swingup-sim")], env=env,
-                       cwd=harness.ROOT, capture_output=True, text=True, timeout=300)
+    r = harness.run_script([harness.ROOT / "launch-scripts" / "swingup-sim"], env=env, timeout=300)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
     assert "fault injection: exiting" in out, out

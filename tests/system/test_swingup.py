@@ -22,8 +22,7 @@ def test_triple_pendulum_swings_up_and_the_run_compares_with_its_plan(tmp_path):
         if attempt:  # keep the first run's files, under another name
             for p in tmp_path.glob("swing.*"):
                 p.rename(tmp_path / p.name.replace("swing.", "swing-stalled.", 1))
-        r = subprocess.run([str(harness.ROOT / "launch-scripts" / "swingup-sim")], env=env,
-                           cwd=harness.ROOT, capture_output=True, text=True, timeout=300)
+        r = harness.run_script([harness.ROOT / "launch-scripts" / "swingup-sim"], env=env, timeout=300)
         out = r.stdout + r.stderr
         attempts.append([l for l in out.splitlines() if "swing-up:" in l or "latency" in l])
         print(f"attempt {attempt + 1}: {attempts[-1]}")
