@@ -40,6 +40,7 @@
 //! I_i positive, the combinations cannot come from a physical rig with those masses and
 //! [`crate::IdentError::NotPhysical`] says which link fails.
 
+use pendulum_model::chain::cholesky_solve;
 use pendulum_model::{LinkParams, Rig, Scalar, MAX_LINKS};
 use serde::Serialize;
 
@@ -419,47 +420,6 @@ impl<S: Scalar> CombosS<S> {
         }
         ok
     }
-}
-
-/// In-place Cholesky solve of the leading n×n block; false if not positive definite.
-fn cholesky_solve<S: Scalar>(
-    m: &mut [[S; MAX_LINKS]; MAX_LINKS],
-    rhs: &mut [S; MAX_LINKS],
-    n: usize,
-) -> bool {
-    for j in 0..n {
-        let mut d = m[j][j];
-        for k in 0..j {
-            d -= m[j][k] * m[j][k];
-        }
-        if !(d.value() > 0.0 && d.value().is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        m[j][j] = d;
-        for i in j + 1..n {
-            let mut v = m[i][j];
-            for k in 0..j {
-                v -= m[i][k] * m[j][k];
-            }
-            m[i][j] = v / d;
-        }
-    }
-    for i in 0..n {
-        let mut v = rhs[i];
-        for k in 0..i {
-            v -= m[i][k] * rhs[k];
-        }
-        rhs[i] = v / m[i][i];
-    }
-    for i in (0..n).rev() {
-        let mut v = rhs[i];
-        for k in i + 1..n {
-            v -= m[k][i] * rhs[k];
-        }
-        rhs[i] = v / m[i][i];
-    }
-    true
 }
 
 #[cfg(test)]

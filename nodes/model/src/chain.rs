@@ -777,8 +777,10 @@ impl CartPendulum {
     }
 }
 
-/// In-place Cholesky solve of the leading n×n block; false if not positive definite.
-fn cholesky_solve<S: Scalar>(
+/// In-place Cholesky solve of the leading n×n block of `m` (symmetric, lower triangle
+/// used; overwritten by its factor L) for `rhs` (overwritten by the solution); false if the
+/// block is not positive definite. Generic over the AD scalar, as the mass matrix is.
+pub fn cholesky_solve<S: Scalar>(
     m: &mut [[S; MAX_LINKS]; MAX_LINKS],
     rhs: &mut [S; MAX_LINKS],
     n: usize,
