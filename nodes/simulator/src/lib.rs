@@ -98,6 +98,27 @@ pub enum CommandError {
     },
 }
 
+/// The settings both simulators share: sample rate [Hz] within the unit's 1..=2000, RK4
+/// substeps per sample 1..=100, encoder noise std [counts] finite and ≥ 0.
+pub(crate) fn check_timing(rate_hz: f64, substeps: u32, noise_counts: f64) -> Result<(), SimError> {
+    if !(1.0..=2000.0).contains(&rate_hz) {
+        return Err(SimError::Config(format!(
+            "rate {rate_hz} Hz: the unit samples at 1..=2000 Hz"
+        )));
+    }
+    if substeps == 0 || substeps > 100 {
+        return Err(SimError::Config(format!(
+            "substeps = {substeps}: must be 1..=100"
+        )));
+    }
+    if !(noise_counts >= 0.0 && noise_counts.is_finite()) {
+        return Err(SimError::Config(format!(
+            "encoder noise {noise_counts} counts: must be finite and >= 0"
+        )));
+    }
+    Ok(())
+}
+
 /// The command intake of one tick, shared by the cart and rotary simulators: the newest
 /// valid command of `received` (oldest first) becomes `active`; invalid ones are counted and
 /// flagged; the tick is flagged late when no valid command answered sample `seq` (the sample
@@ -256,24 +277,7 @@ impl Simulator {
         let model = CartPendulum::new(rig)?;
         let n = model.n_links();
         cfg.channels.validate(n)?;
-        if !(1.0..=2000.0).contains(&cfg.rate_hz) {
-            return Err(SimError::Config(format!(
-                "rate {} Hz: the unit samples at 1..=2000 Hz",
-                cfg.rate_hz
-            )));
-        }
-        if cfg.substeps == 0 || cfg.substeps > 100 {
-            return Err(SimError::Config(format!(
-                "substeps = {}: must be 1..=100",
-                cfg.substeps
-            )));
-        }
-        if !(cfg.encoder_noise_counts >= 0.0 && cfg.encoder_noise_counts.is_finite()) {
-            return Err(SimError::Config(format!(
-                "encoder noise {} counts: must be finite and >= 0",
-                cfg.encoder_noise_counts
-            )));
-        }
+        check_timing(cfg.rate_hz, cfg.substeps, cfg.encoder_noise_counts)?;
         if x0.len() != model.state_dim() || x0.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Config(format!(
                 "initial state must be {} finite numbers, got {:?}",

@@ -17,7 +17,7 @@ use pendulum_msgs::{
     DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, RcpCommand, RcpSample, Time,
 };
 
-use crate::{quantise, rng, take_commands, SimError, SimStats, TickOutput};
+use crate::{check_timing, quantise, rng, take_commands, SimError, SimStats, TickOutput};
 
 /// Settings of the rotary simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,24 +72,7 @@ impl RotarySimulator {
     pub fn new(rig: &RotaryRig, cfg: RotarySimConfig, x0: [f64; 4]) -> Result<Self, SimError> {
         let model = RotaryPendulum::new(rig).map_err(|e| SimError::Config(e.to_string()))?;
         cfg.channels.validate().map_err(SimError::Config)?;
-        if !(1.0..=2000.0).contains(&cfg.rate_hz) {
-            return Err(SimError::Config(format!(
-                "rate {} Hz: the unit samples at 1..=2000 Hz",
-                cfg.rate_hz
-            )));
-        }
-        if cfg.substeps == 0 || cfg.substeps > 100 {
-            return Err(SimError::Config(format!(
-                "substeps = {}: must be 1..=100",
-                cfg.substeps
-            )));
-        }
-        if !(cfg.encoder_noise_counts >= 0.0 && cfg.encoder_noise_counts.is_finite()) {
-            return Err(SimError::Config(format!(
-                "encoder noise {} counts: must be finite and >= 0",
-                cfg.encoder_noise_counts
-            )));
-        }
+        check_timing(cfg.rate_hz, cfg.substeps, cfg.encoder_noise_counts)?;
         if x0.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Config(format!(
                 "initial state {x0:?}: not finite"
