@@ -5,11 +5,14 @@ Problem: swing-up (all links down -> all up) of the rig, Hermite-Simpson (separa
 K intervals, free T, objective T + R * quadrature of u^2, |y|, |y'|, |u| from the rig's limits,
 and every |joint rate| <= --max-rate (default 20 rad/s, the planner's default; 0: free).
 CasADi gets its own model, written here from SPEC section 1 (absolute-angle mass matrix,
-relative coordinates by S), so the comparison is also a check of the Rust model; it
-starts from the same smooth guess (cosine blend, T = 2.5 s) without multi-start.
+relative coordinates by S), so the comparison is also a check of the Rust model. Both
+start from the same smooth guesses (cosine blend, T = each of --guesses, default 2.5 s) and
+keep the lowest cost: the planner as one multi-start run (with its homotopy in R from
+--homotopy-r, default R itself, i.e. none), IPOPT cold from each guess.
 Prints both solve times and T side by side and the ratio.
 
     launch-scripts/bench-planner [--rig FILE] [--R 0.1] [--intervals 30] [--max-rate 20]
+                                 [--guesses 2.5[,T2..]] [--homotopy-r R0]
 """
 import argparse, json, math, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -88,7 +91,7 @@ def casadi_solve(rig, R, K, t0, max_rate):
         sol = opti.debug; ok = False
     dt = time.perf_counter() - t
     st = opti.stats()
-    return {"T": float(sol.value(T)), "seconds": dt, "iterations": st.get("iter_count"),
+    return {"T": float(sol.value(T)), "cost": float(sol.value(opti.f)), "seconds": dt, "iterations": st.get("iter_count"),
             "status": st.get("return_status"), "ok": ok}
 
 
@@ -98,8 +101,12 @@ def main():
     ap.add_argument("--R", type=float, default=0.1)
     ap.add_argument("--intervals", type=int, default=30)
     ap.add_argument("--max-rate", type=float, default=20.0)
+    ap.add_argument("--guesses", default="2.5")
+    ap.add_argument("--homotopy-r", type=float, default=None)
     ap.add_argument("--pendulum", default=str(ROOT / "target/release/pendulum"))
     a = ap.parse_args()
+    guesses = [float(g) for g in a.guesses.split(",")]
+    r0 = a.R if a.homotopy_r is None else a.homotopy_r
     rig = yaml.safe_load(Path(a.rig).read_text()); n = len(rig["links"])
     frm = "-".join(["down"] * n); to = "-".join(["up"] * n)
     with tempfile.TemporaryDirectory() as d:
@@ -107,17 +114,25 @@ def main():
         t = time.perf_counter()
         subprocess.run([a.pendulum, "plan", "--rig", a.rig, "--from", frm, "--to", to,
                         "--R", str(a.R), "--intervals", str(a.intervals), "--coarse",
-                        str(a.intervals), "--homotopy-r", str(max(a.R, 1e-9)), "--guesses", "2.5",
+                        str(a.intervals), "--homotopy-r", str(max(r0, 1e-12)), "--guesses", a.guesses,
                         "--max-rate", str(a.max_rate), "--out", str(out)],
                        check=False, stdout=subprocess.DEVNULL)
         rust_s = time.perf_counter() - t
         p = json.loads(out.read_text())
-    c = casadi_solve(rig, a.R, a.intervals, 2.5, a.max_rate)
+    runs = [casadi_solve(rig, a.R, a.intervals, g, a.max_rate) for g in guesses]
+    for g, r in zip(guesses, runs):
+        print(f"IPOPT from T guess {g} s: {r['status']}, T = {r['T']:.5f} s, "
+              f"{r['iterations']} iterations, {r['seconds']:.2f} s")
+    ok = [r for r in runs if r["ok"]] or runs
+    c = dict(min(ok, key=lambda r: r["cost"]))
+    c["seconds"] = sum(r["seconds"] for r in runs)
+    c["iterations"] = sum(r["iterations"] or 0 for r in runs)
     print(f"problem: {rig['name']} swing-up, Hermite-Simpson K = {a.intervals}, R = {a.R}, "
-          f"|joint rates| <= {a.max_rate if a.max_rate > 0 else 'free'} rad/s")
+          f"|joint rates| <= {a.max_rate if a.max_rate > 0 else 'free'} rad/s, "
+          f"T guesses {a.guesses} s, planner homotopy from R = {r0}")
     print(f"{'solver':<22} {'status':<24} {'T [s]':>9} {'iters':>7} {'time [s]':>9}")
     print(f"{'pendulum_planner SQP':<22} {str(p['status']):<24} {p['duration']:>9.5f} {p['total_iterations']:>7} {rust_s:>9.2f}")
-    print(f"{'CasADi + IPOPT':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
+    print(f"{'CasADi + IPOPT (best)':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
     print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f}; |T difference| = {abs(p['duration'] - c['T']):.2e} s")
 
 

@@ -8,6 +8,7 @@ use anyhow::Context as _;
 use pendulum_model::Rig;
 use pendulum_planner::plan::{make_plan, PlanFile};
 use pendulum_planner::planner::PlanRequest;
+use pendulum_planner::sqp::Globalisation;
 use pendulum_planner::tvlqr::LqWeights;
 use pendulum_planner::verify::VerifyOptions;
 use pendulum_ros::args::Args;
@@ -20,7 +21,8 @@ pub const USAGE: &str = "\
                 [--coarse N] [--guesses T1,T2,..] [--starts K] [--seed S] [--homotopy-r R0]
                 [--umax A] [--vmax V] [--ymax Y] [--tmax T] [--max-iter N]
                 [--mesh-tol E] [--refinements K] [--max-intervals N] [--max-rate W]
-                [--lq-q Q1,..,Q2N+3] [--lq-r R] [--out plan.json]
+                [--globalisation filter|merit] [--lq-q Q1,..,Q2N+3] [--lq-r R]
+                [--out plan.json]
       plan a transition between equilibria (e.g. down-down-down -> up-up-up); prints T,
       status, iterations, solve time and the re-simulation error. --max-rate bounds every
       |joint rate| (default 20 rad/s, 0: free); --lq-q/--lq-r are the TVLQR weights
@@ -61,6 +63,18 @@ pub(crate) fn request(
     req.mesh_tolerance = a.get("mesh-tol", req.mesh_tolerance)?;
     req.max_refinements = a.get("refinements", req.max_refinements)?;
     req.max_intervals = a.get("max-intervals", req.max_intervals)?;
+    if let Some(g) = a.opt("globalisation") {
+        req.globalisation = match g.as_str() {
+            "filter" => Globalisation::Filter,
+            "merit" => Globalisation::Merit,
+            _ => {
+                return Err(CliError::usage(
+                    format!("--globalisation {g:?}: expected filter or merit"),
+                    USAGE,
+                ))
+            }
+        };
+    }
     let rate: f64 = a.get("max-rate", DEFAULT_MAX_RATE)?;
     req.max_joint_rate = (rate > 0.0).then_some(rate);
     Ok(req)

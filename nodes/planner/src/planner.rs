@@ -32,7 +32,7 @@ use nalgebra::DVector;
 use pendulum_model::{dopri5, Dopri5Options};
 
 use crate::collocation::{Scheme, Transcription};
-use crate::sqp::{self, Nlp, SqpOptions, SqpResult, SqpStatus};
+use crate::sqp::{self, Globalisation, Nlp, SqpOptions, SqpResult, SqpStatus};
 
 /// Errors before any optimisation runs (bad requests and rigs). A solver that does not
 /// converge is not an error: see [`SqpStatus`].
@@ -98,6 +98,9 @@ pub struct PlanRequest {
     /// Bound on every joint rate |θ̇_i| [rad/s] (None: free).
     #[serde(default)]
     pub max_joint_rate: Option<f64>,
+    /// Step acceptance of the SQP line search (filter by default).
+    #[serde(default)]
+    pub globalisation: Globalisation,
 }
 
 /// Joint-rate bound [rad/s] the planner node and `pendulum plan` use by default. Without
@@ -125,8 +128,8 @@ fn default_max_intervals() -> usize {
 impl PlanRequest {
     /// Defaults for a transition on `rig`: R = 0, Hermite–Simpson with 60 intervals,
     /// the rig's limits, T ∈ [0.2, 15] s, coarse grid 30, one duration guess of 2.5 s, no
-    /// random starts, seed 1, homotopy from R = 0.1, 1000 SQP iterations per solve; no
-    /// joint-rate bound; mesh refinement off (0 rounds; tolerance 1e-4, 600 intervals
+    /// random starts, seed 1, homotopy from R = 0.1, 1000 SQP iterations per solve, filter
+    /// line search; no joint-rate bound; mesh refinement off (0 rounds; tolerance 1e-4, 600 intervals
     /// when switched on).
     pub fn new(rig: &Rig, from: &str, to: &str) -> Self {
         Self {
@@ -148,6 +151,7 @@ impl PlanRequest {
             max_refinements: default_max_refinements(),
             max_intervals: default_max_intervals(),
             max_joint_rate: None,
+            globalisation: Globalisation::default(),
         }
     }
 }
@@ -463,6 +467,7 @@ pub fn refine_mesh(fractions: &[f64], errors: &[f64], tol: f64) -> Vec<f64> {
 fn sqp_options(req: &PlanRequest) -> SqpOptions {
     SqpOptions {
         max_iter: req.max_iter,
+        globalisation: req.globalisation,
         ..SqpOptions::default()
     }
 }

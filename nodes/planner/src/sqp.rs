@@ -14,9 +14,15 @@
 //! 3. Convergence test at z_k with the QP multipliers: primal `‖c‖∞ ≤ tol_primal`, dual
 //!    `‖∇f + Jᵀλ + μ‖∞ ≤ tol_dual·max(1, ‖λ‖∞)` (μ the bound multipliers), complementarity
 //!    `max |μ_i|·dist(z_i, bound) ≤ tol_dual·max(1, ‖λ‖∞)`.
-//! 4. Backtracking line search on the ℓ1 merit `φ = f + ν‖c‖₁` (Armijo, with the QP's
-//!    predicted directional derivative), ν ≥ 1.1‖λ‖∞; one second-order correction when
-//!    the full step is rejected and the constraints are nearly satisfied (Maratos effect).
+//! 4. Backtracking line search, by default the filter of Wächter & Biegler (2006) on
+//!    (θ = ‖c‖₁, f) with their switching condition ([`Globalisation::Filter`]); if no
+//!    step length passes, the Armijo test on the ℓ1 merit `φ = f + ν‖c‖₁` (with the QP's
+//!    predicted directional derivative, ν ≥ 1.1‖λ‖∞) is tried on the same direction
+//!    ([`Globalisation::Merit`] uses only that). One second-order correction when the
+//!    full step is rejected and the constraints are nearly satisfied (Maratos effect).
+//!    Measured (triple swing-up, R = 0, Hermite–Simpson 30, homotopy from R = 1e-3): the
+//!    merit line search cut most steps near the optimum to α ≈ 1e-3 and failed; the
+//!    filter converged (T = 2.144 s, 359 iterations).
 //!
 //! Exact-Hessian steps (when the problem supplies the exact Hessian): the Hessian is
 //! evaluated at least-squares multipliers `λ = argmin ‖∇f + Jᵀλ‖` (active bounds
@@ -28,8 +34,13 @@
 //! Clarabel needs a convex P, so the QP uses `P = H + δI + ρ(JᵀJ + Σ_active e_ieᵢᵀ)`
 //! (same solution on the linearised constraints; positive definite for ρ large enough,
 //! checked by LDLᵀ; ρ ≤ 100·[`SqpOptions::augmented_rho`], past that δ grows). The step
-//! is line-searched on the ℓ1 merit with the second-order correction, and the
-//! multipliers move with the step, λ ← λ + α(λ_QP − λ). Without an exact Hessian (or if
+//! is line-searched with the second-order correction, and the multipliers move with the
+//! step, λ ← λ + α(λ_QP − λ). The ρ term of a bound that was active at the last QP is only
+//! exact while the bound stays active: a QP that leaves such a bound is solved again
+//! without it (the biased step had gone uphill on the merit function). After a step cut
+//! below α = 1/16 at a nearly feasible point, δ gets a floor (1e-3, ×10 per further cut,
+//! at most 1; ÷10 after each full step), a Levenberg–Marquardt-like trust region for the
+//! large bang-bang steps of R = 0. Without an exact Hessian (or if
 //! no δ works) the problem's convexified Hessian is used as before. Measured (triple
 //! swing-up, R = 0.1, HS 30, from the smooth guess): 50 iterations, 0.8 s, against 382
 //! iterations with the convexified Hessian.
@@ -45,6 +56,19 @@ use clarabel::solver::{
 
 /// First δ of the inertia correction.
 const DELTA_0: f64 = 1e-4;
+/// Filter margins γ_θ and γ_f and switching-condition constants δ, s_θ, s_φ of
+/// Wächter & Biegler (2006), IPOPT's values.
+const FILTER_GAMMA_THETA: f64 = 1e-5;
+const FILTER_GAMMA_F: f64 = 1e-5;
+const FILTER_DELTA: f64 = 1.0;
+const FILTER_S_THETA: f64 = 1.1;
+const FILTER_S_PHI: f64 = 2.3;
+/// First proximal floor of δ after a strongly cut step.
+const PROX_0: f64 = 1e-3;
+/// Largest proximal floor.
+const PROX_MAX: f64 = 1.0;
+/// Largest |multiplier × slack| of a bound in a stalled QP whose solution is used.
+const STALLED_QP_COMPLEMENTARITY: f64 = 1e-6;
 /// Smallest remembered δ.
 const DELTA_MIN: f64 = 1e-20;
 /// Largest growth of the augmented-Lagrangian ρ over [`SqpOptions::augmented_rho`].
@@ -138,6 +162,8 @@ pub struct SqpOptions {
     pub min_step: f64,
     /// Interior-point iteration limit of each QP.
     pub qp_max_iter: u32,
+    /// How steps are accepted (see [`Globalisation`]).
+    pub globalisation: Globalisation,
     /// Initial ρ of the augmented exact-Hessian QP `P = H_exact + δI + ρJᵀJ` (0 disables
     /// exact-Hessian steps and uses the convexified Hessian only).
     pub augmented_rho: f64,
@@ -145,7 +171,8 @@ pub struct SqpOptions {
 
 impl Default for SqpOptions {
     /// 200 iterations, tol_primal 1e-8, tol_dual 1e-6 (acceptable 1e-4), ν₀ = 10,
-    /// ν_max = 1e5, Armijo 1e-4, min step 1e-8, 200 QP iterations, augmented ρ = 1e3.
+    /// ν_max = 1e5, Armijo 1e-4, min step 1e-8, 200 QP iterations, augmented ρ = 1e3,
+    /// filter line search.
     fn default() -> Self {
         Self {
             max_iter: 200,
@@ -158,8 +185,23 @@ impl Default for SqpOptions {
             min_step: 1e-8,
             qp_max_iter: 200,
             augmented_rho: 1e3,
+            globalisation: Globalisation::Filter,
         }
     }
+}
+
+/// Step acceptance of the line search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Globalisation {
+    /// Armijo decrease of the ℓ1 merit function `f + ν‖c‖₁`.
+    Merit,
+    /// Filter line search (Wächter & Biegler 2006): a step is accepted if it is not
+    /// dominated in (‖c‖₁, f) by the filter and reduces the infeasibility or the objective
+    /// enough; nearly feasible steps need Armijo decrease of f (f-type). When no step
+    /// length passes, the merit test is tried on the same direction before the line
+    /// search fails.
+    #[default]
+    Filter,
 }
 
 /// How an SQP run ended.
@@ -751,13 +793,27 @@ fn qp_with_objective(
             return QpOutcome::Infeasible(it)
         }
         s => {
-            // A QP that stalled close to a solution is still usable if finite.
+            // A QP that stalled close to a solution is still usable if finite and primal
+            // feasible; with the filter line search also only if complementary. Measured:
+            // a stalled QP with r_prim 3e-8 had a bound multiplier 0.12 on a bound 0.2
+            // away; its step went uphill on the merit function and ended the triple
+            // minimum-time solve in a line-search failure, as did accepting such QPs when
+            // they were first-order descent directions of f. The merit line search keeps
+            // the looser rule: with the strict one it did not solve the single swing-up
+            // (R = 0.1) within 1000 iterations, with the loose one in 108.
+            let compl = sol.z[m..]
+                .iter()
+                .zip(&sol.s[m..])
+                .fold(0.0f64, |a, (y, s)| a.max((y * s).abs()));
+            let complementary =
+                compl <= STALLED_QP_COMPLEMENTARITY || opts.globalisation == Globalisation::Merit;
             if !(matches!(
                 s,
                 SolverStatus::MaxIterations | SolverStatus::InsufficientProgress
             ) && sol.x.iter().all(|v| v.is_finite())
                 && sol.r_prim.is_finite()
-                && sol.r_prim < 1e-5)
+                && sol.r_prim < 1e-5
+                && complementary)
             {
                 return QpOutcome::Failed(format!("{s:?} after {it} iterations"));
             }
@@ -852,10 +908,21 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
     let mut pstruct = PStructure::new(free.len(), m, &pos, &hpat, &jpat);
     let mut last_delta = 0.0f64;
     let mut rho_aug = opts.augmented_rho;
+    // Proximal floor of δ (a Levenberg–Marquardt-like trust region on the exact-Hessian
+    // step): raised after a step the line search had to cut below 1/16, lowered after a
+    // full step. With R = 0 the input has no curvature of its own and the QP steps run
+    // from bound to bound, so that most of them were cut to α ≈ 1e-3.
+    let mut prox = 0.0f64;
 
     nlp.constraints(&z, &mut c);
     let mut f = nlp.objective(&z);
     let mut dual_res = f64::INFINITY;
+    // Filter (Wächter & Biegler 2006) of (θ, f) pairs a trial point must not be dominated
+    // by; θ = ‖c‖₁. θ_max bounds the infeasibility, below θ_min steps are f-type.
+    let mut filter: Vec<(f64, f64)> = Vec::new();
+    let theta_start = l1_norm(&c).max(1.0);
+    let theta_max = 1e4 * theta_start;
+    let theta_min = 1e-4 * theta_start;
 
     let bound_violation =
         |z: &[f64]| (0..n).fold(0.0f64, |a, i| a.max(lo[i] - z[i]).max(z[i] - hi[i]));
@@ -971,14 +1038,21 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         let mut sol = None;
         let mut exact_used = false;
         let mut pq_exact: Option<(CscMatrix<f64>, Vec<f64>)> = None;
-        if have_exact {
+        // The bounds of the augmented term: those active at the last QP solution. A bound
+        // that this QP leaves again biases its solution (½ρ(p_i − d_i)² is not zero off the
+        // bound, and the step need not be a descent direction of the merit), so such
+        // bounds are dropped and the QP is solved again (at most three passes).
+        let mut act = active_prev.clone();
+        let mut pass = 0;
+        while have_exact && sol.is_none() && !elastic && pass < 3 {
+            pass += 1;
             // Inertia correction (IPOPT-style): the smallest δ of the schedule for which
             // P = H + δI + ρ(JᵀJ + Σ_active) is positive definite; δ is remembered.
-            let mut delta = 0.0;
+            let mut delta = prox;
             let mut trials = 0;
             let mut ok = false;
             loop {
-                if pstruct.reduced_positive_definite(&hess_exact, &jac, &active_prev, &pos, delta) {
+                if pstruct.reduced_positive_definite(&hess_exact, &jac, &act, &pos, delta) {
                     ok = true;
                     last_delta = delta;
                     break;
@@ -1012,7 +1086,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                         &c,
                         &z,
                         &free,
-                        &active_prev,
+                        &act,
                         &pos,
                         rho_aug,
                         delta,
@@ -1042,15 +1116,23 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 match solve_qp(&de, None, opts) {
                     QpOutcome::Solved(s) => {
                         qp_it += s.iterations;
-                        sol = Some(s);
-                        exact_used = true;
+                        let before = act.len();
+                        act.retain(|&(i, b)| (z[i] + s.p[i] - b).abs() <= 1e-7 * (1.0 + b.abs()));
+                        if act.len() == before {
+                            sol = Some(s);
+                            exact_used = true;
+                        } else {
+                            pq_exact = None;
+                        }
                     }
                     QpOutcome::Infeasible(k) => {
                         qp_it += k;
                         elastic = true;
                     }
-                    QpOutcome::Failed(_) => {}
+                    QpOutcome::Failed(_) => break,
                 }
+            } else {
+                break;
             }
         }
         if !elastic && sol.is_none() {
@@ -1277,74 +1359,124 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         let mut alpha = 1.0;
         let mut z_trial = vec![0.0; n];
         let mut accepted = false;
-        let mut soc_tried = false;
-        while alpha >= opts.min_step {
-            for i in 0..n {
-                z_trial[i] = (z[i] + alpha * sol.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
+        let theta0 = c1;
+        let f0 = f;
+        // Acceptance of a trial point (f_t, θ_t = ‖c‖₁) at step length a, by the merit
+        // test (`merit`) or the filter: None if rejected, Some(true) if accepted and the
+        // filter is to be augmented with the current point.
+        let test = |merit: bool, f_t: f64, th_t: f64, a: f64| -> Option<bool> {
+            if !(f_t.is_finite() && th_t.is_finite()) {
+                return None;
             }
-            nlp.constraints(&z_trial, &mut c_trial);
-            let f_trial = nlp.objective(&z_trial);
-            let phi = f_trial + nu * l1_norm(&c_trial);
-            // Armijo, with a rounding allowance: near a solution φ changes by less than
-            // its rounding error and an exact comparison rejects every step.
+            // A rounding allowance: near a solution f and φ change by less than their
+            // rounding error and an exact comparison rejects every step.
             let roundoff = 10.0 * f64::EPSILON * (1.0 + phi0.abs());
-            if phi.is_finite() && phi <= phi0 + opts.armijo * alpha * dphi.min(0.0) + roundoff {
-                z.clone_from(&z_trial);
-                c.clone_from(&c_trial);
-                f = f_trial;
-                accepted = true;
-                break;
+            if merit {
+                let phi = f_t + nu * th_t;
+                // In filter mode (the fallback) the point left is added to the filter, so
+                // that later steps cannot return to it.
+                return (phi <= phi0 + opts.armijo * a * dphi.min(0.0) + roundoff)
+                    .then_some(opts.globalisation == Globalisation::Filter);
             }
-            // Second-order correction (once): re-solve the QP with c(z+p) − Jp.
-            if alpha == 1.0 && !soc_tried && primal < 1e-3 && !elastic {
-                soc_tried = true;
-                let mut c_soc = c_trial.clone();
-                for (k, &(r, cc)) in jpat.iter().enumerate() {
-                    c_soc[r] -= jac[k] * sol.p[cc];
-                }
-                let pq_soc = exact_used.then(|| {
-                    pstruct.build(
-                        &hess_exact,
-                        &jac,
-                        &grad,
-                        &c_soc,
-                        &z,
-                        &free,
-                        &active_prev,
-                        &pos,
-                        rho_aug,
-                        last_delta,
-                    )
-                });
-                let d2 = match &pq_soc {
-                    Some(pq) => QpData {
-                        c: &c_soc,
-                        aug: rho_aug,
-                        pq: Some(pq),
-                        ..data
-                    },
-                    None => QpData { c: &c_soc, ..data },
-                };
-                if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
-                    qp_total += s2.iterations as u64;
-                    let mut zs = vec![0.0; n];
-                    for i in 0..n {
-                        zs[i] = (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
-                    }
-                    let mut cs = vec![0.0; m];
-                    nlp.constraints(&zs, &mut cs);
-                    let fs = nlp.objective(&zs);
-                    let phis = fs + nu * l1_norm(&cs);
-                    if phis.is_finite() && phis <= phi0 + opts.armijo * dphi.min(0.0) {
-                        z = zs;
-                        c = cs;
-                        f = fs;
-                        accepted = true;
-                        break;
-                    }
-                }
+            if th_t >= theta_max || filter.iter().any(|&(th, fj)| th_t >= th && f_t >= fj) {
+                return None;
             }
-            alpha *= 0.5;
+            let switching = gp < 0.0
+                && a * (-gp).powf(FILTER_S_PHI) > FILTER_DELTA * theta0.powf(FILTER_S_THETA);
+            let armijo = f_t <= f0 + opts.armijo * a * gp + roundoff;
+            if switching && theta0 <= theta_min {
+                return armijo.then_some(false);
+            }
+            let decrease = th_t <= (1.0 - FILTER_GAMMA_THETA) * theta0
+                || f_t <= f0 - FILTER_GAMMA_F * theta0 + roundoff;
+            decrease.then_some(!(switching && armijo))
+        };
+        let modes: &[bool] = match opts.globalisation {
+            Globalisation::Filter => &[false, true],
+            Globalisation::Merit => &[true],
+        };
+        let mut augment = false;
+        'modes: for &merit in modes {
+            alpha = 1.0;
+            let mut soc_tried = false;
+            while alpha >= opts.min_step {
+                for i in 0..n {
+                    z_trial[i] =
+                        (z[i] + alpha * sol.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
+                }
+                nlp.constraints(&z_trial, &mut c_trial);
+                let f_trial = nlp.objective(&z_trial);
+                let th_trial = l1_norm(&c_trial);
+                if let Some(a) = test(merit, f_trial, th_trial, alpha) {
+                    z.clone_from(&z_trial);
+                    c.clone_from(&c_trial);
+                    f = f_trial;
+                    accepted = true;
+                    augment = a;
+                    break 'modes;
+                }
+                // Second-order correction (once): re-solve the QP with c(z+p) − Jp.
+                if alpha == 1.0
+                    && !soc_tried
+                    && primal < 1e-3
+                    && !elastic
+                    && (merit || th_trial >= theta0)
+                {
+                    soc_tried = true;
+                    let mut c_soc = c_trial.clone();
+                    for (k, &(r, cc)) in jpat.iter().enumerate() {
+                        c_soc[r] -= jac[k] * sol.p[cc];
+                    }
+                    let pq_soc = exact_used.then(|| {
+                        pstruct.build(
+                            &hess_exact,
+                            &jac,
+                            &grad,
+                            &c_soc,
+                            &z,
+                            &free,
+                            &act,
+                            &pos,
+                            rho_aug,
+                            last_delta,
+                        )
+                    });
+                    let d2 = match &pq_soc {
+                        Some(pq) => QpData {
+                            c: &c_soc,
+                            aug: rho_aug,
+                            pq: Some(pq),
+                            ..data
+                        },
+                        None => QpData { c: &c_soc, ..data },
+                    };
+                    if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
+                        qp_total += s2.iterations as u64;
+                        let mut zs = vec![0.0; n];
+                        for i in 0..n {
+                            zs[i] = (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
+                        }
+                        let mut cs = vec![0.0; m];
+                        nlp.constraints(&zs, &mut cs);
+                        let fs = nlp.objective(&zs);
+                        if let Some(a) = test(merit, fs, l1_norm(&cs), 1.0) {
+                            z = zs;
+                            c = cs;
+                            f = fs;
+                            accepted = true;
+                            augment = a;
+                            break 'modes;
+                        }
+                    }
+                }
+                alpha *= 0.5;
+            }
+        }
+        if augment {
+            filter.push((
+                (1.0 - FILTER_GAMMA_THETA) * theta0,
+                f0 - FILTER_GAMMA_F * theta0,
+            ));
         }
         if !accepted {
             history.push(log);
@@ -1366,6 +1498,13 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             );
         }
         log.step = alpha;
+        if exact_used {
+            if alpha >= 1.0 {
+                prox = if prox > 1e-8 { prox / 10.0 } else { 0.0 };
+            } else if alpha <= 1.0 / 16.0 && primal < 1e-3 {
+                prox = (10.0 * prox).clamp(PROX_0, PROX_MAX);
+            }
+        }
         history.push(log);
         // Only bounds the accepted point actually sits on stay active for the next QP's
         // augmented term (a shortened step leaves the others).
@@ -1477,13 +1616,22 @@ mod tests {
 
     #[test]
     fn circle_known_answer() {
+        for globalisation in [Globalisation::Filter, Globalisation::Merit] {
+            circle_known_answer_with(globalisation);
+        }
+    }
+
+    fn circle_known_answer_with(globalisation: Globalisation) {
         let r = solve(
             &Circle { lo0: 0.0 },
             &[2.0, -1.0],
             None,
-            &SqpOptions::default(),
+            &SqpOptions {
+                globalisation,
+                ..SqpOptions::default()
+            },
         );
-        assert!(r.status.converged(), "{:?}", r.status);
+        assert!(r.status.converged(), "{globalisation:?}: {:?}", r.status);
         let s = 1.0 / 5f64.sqrt();
         assert!(
             (r.z[0] - s).abs() < 1e-7 && (r.z[1] - 2.0 * s).abs() < 1e-7,

@@ -77,6 +77,54 @@ fn single_swing_up_converges_and_resimulates() {
     assert_eq!(m.gains.len(), m.times.len() * m.state_dim as usize);
 }
 
+/// Minimum time (R = 0) on the single and double rigs: the input has no weight, the
+/// optimum is bang-bang. Checked: converged with the constraints to 1e-6 and the bounds
+/// exact; faster than the R = 0.1 plan of the same problem (which is feasible for it, so a
+/// minimum-time answer slower than it would be no minimum); the input rides its bound;
+/// and the closed-loop re-simulation with the plan's gains stays on the plan (the
+/// open-loop replay of a bang-bang input through the scheme's interpolation is not the
+/// check here: the interpolant leaves the bound between the knots).
+#[test]
+fn minimum_time_swing_ups_converge() {
+    for (yaml, from, to, guess, links) in [
+        (builtin::SINGLE, "down", "up", 1.5, 1),
+        (builtin::DOUBLE, "down-down", "up-up", 1.5, 2),
+    ] {
+        let rig = Rig::from_yaml_str(yaml).unwrap();
+        let mut req = PlanRequest::new(&rig, from, to);
+        req.intervals = 30;
+        req.coarse_intervals = 30;
+        req.duration_guesses = vec![guess];
+        // the planner's default tolerance (0.05 in the first 0.5 s)
+        let verify = VerifyOptions::default();
+        let weights = LqWeights::default_for(links);
+        req.r_weight = 0.0;
+        let fast = make_plan(yaml, &rig, &req, &verify, &weights).unwrap();
+        req.r_weight = 0.1;
+        let smooth = make_plan(yaml, &rig, &req, &verify, &weights).unwrap();
+        println!(
+            "{}: R = 0 {} T = {:.4} s ({} iterations), R = 0.1 T = {:.4} s; closed loop {:?}",
+            rig.name,
+            fast.status,
+            fast.duration,
+            fast.total_iterations,
+            smooth.duration,
+            fast.closed_loop.as_ref().map(|c| c.max_error)
+        );
+        assert_eq!(fast.status, SqpStatus::Converged, "{}", rig.name);
+        assert!(smooth.status.converged(), "{}: {}", rig.name, smooth.status);
+        assert!(fast.primal_residual <= 1e-6 && fast.bound_violation <= 1e-9);
+        assert!(fast.duration < 0.9 * smooth.duration, "{}", rig.name);
+        assert!(
+            (fast.max_abs_input - 30.0).abs() < 1e-6,
+            "{}",
+            fast.max_abs_input
+        );
+        let cl = fast.closed_loop.as_ref().expect("closed-loop check ran");
+        assert!(cl.accurate, "{}: closed loop {}", rig.name, cl.max_error);
+    }
+}
+
 #[test]
 fn deterministic_for_the_same_seed() {
     let (rig, mut req) = single();
