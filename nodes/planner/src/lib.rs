@@ -3,8 +3,9 @@
 //! Trajectory planning for the N-link cart pendulum (SPEC §2–§3, paper 1 eq. 4–6):
 //! transitions between any two rest equilibria by direct collocation
 //! ([`collocation`]: Hermite–Simpson or trapezoidal, free final time) solved by a sparse
-//! SQP ([`sqp`]: clarabel QP sub-problems, exact convexified Lagrangian Hessian from
-//! forward-mode AD, ℓ1-merit line search, elastic feasibility restoration).
+//! SQP ([`sqp`]: clarabel QP sub-problems, exact Lagrangian Hessian from forward-mode AD
+//! with inertia correction (or its convexified form), filter line search with an ℓ1-merit
+//! fallback, elastic feasibility restoration).
 //!
 //! Pure logic: no I/O, no clocks, no threads. The `pendulum-planner` binary is the thin
 //! ROS node around it.
