@@ -99,7 +99,7 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
     let v = p.verification.as_ref();
     format!(
         "status {}; T = {:.4} s; cost {:.5}; int u^2 dt = {:.3}; max|u| = {:.2} m/s^2; \
-         iterations {} (all starts {}, QP {}); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
+         iterations {} (all starts {}, QP {} + {} active-set solves); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
          mesh {}; local error {}; re-simulation error <= {} s: {}, max {}; closed loop {}; \
          P(t) min eig {}; solve {:.2} s",
         p.status,
@@ -110,6 +110,7 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
         p.iterations,
         p.total_iterations,
         p.qp_iterations,
+        p.active_set_solves,
         p.primal_residual,
         p.dual_residual,
         p.bound_violation,

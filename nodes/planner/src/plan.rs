@@ -42,8 +42,11 @@ pub struct PlanFile {
     pub iterations: usize,
     /// All SQP iterations (multi-start, homotopy, refinement).
     pub total_iterations: usize,
-    /// All QP interior-point iterations.
+    /// All QP interior-point iterations (clarabel).
     pub qp_iterations: u64,
+    /// All LDLᵀ solves of the active-set QP method.
+    #[serde(default)]
+    pub active_set_solves: u64,
     /// ‖c‖∞ of the defects at the end.
     pub primal_residual: f64,
     /// Relative dual residual at the end.
@@ -189,6 +192,7 @@ pub fn make_plan(
         iterations: sol.iterations,
         total_iterations: sol.total_iterations,
         qp_iterations: sol.qp_iterations,
+        active_set_solves: sol.active_set_solves,
         primal_residual: sol.primal_residual,
         dual_residual: sol.dual_residual,
         bound_violation: sol.bound_violation,

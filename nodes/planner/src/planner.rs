@@ -206,8 +206,10 @@ pub struct Solution {
     pub iterations: usize,
     /// All SQP iterations (all starts, homotopy, refinement).
     pub total_iterations: usize,
-    /// Interior-point iterations of all QPs.
+    /// Interior-point iterations of all clarabel QPs.
     pub qp_iterations: u64,
+    /// LDLᵀ solves of the active-set QP method (all starts).
+    pub active_set_solves: u64,
     /// Which start won, in words.
     pub chosen: String,
     /// Every start.
@@ -485,11 +487,17 @@ fn solve_homotopy(
     let mut z = z0;
     let mut lam: Option<Vec<f64>> = None;
     let mut total = 0;
+    let (mut qp, mut eqp) = (0, 0);
     loop {
         let tr = make(r);
-        let res = sqp::solve(&tr, &z, lam.as_deref(), opts);
+        let mut res = sqp::solve(&tr, &z, lam.as_deref(), opts);
         total += res.iterations;
+        qp += res.qp_iterations;
+        eqp += res.active_set_solves;
         if !res.status.converged() || r <= r_target {
+            // the QP counters of the returned result cover every homotopy step
+            res.qp_iterations = qp;
+            res.active_set_solves = eqp;
             return (tr, res, total);
         }
         z = res.z.clone();
@@ -550,6 +558,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
     let mut best: Option<(usize, Transcription, SqpResult, Vec<i8>)> = None;
     let mut total_iter = 0usize;
     let mut qp_iter = 0u64;
+    let mut eqp_iter = 0u64;
     let mut last_failure: Option<SqpResult> = None;
     for dirs in &patterns {
         let (xa, xb) = boundary_states(&from, &to, dirs);
@@ -579,6 +588,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
                 let (tr, res, it) = solve_homotopy(&mk, req.r_weight, req.homotopy_r, z0, &opts);
                 total_iter += it;
                 qp_iter += res.qp_iterations;
+                eqp_iter += res.active_set_solves;
                 let ok = res.status.converged();
                 starts.push(StartReport {
                     directions: dirs.clone(),
@@ -619,7 +629,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
             &tr,
             &res,
             total_iter,
-            qp_iter,
+            (qp_iter, eqp_iter),
             "no start converged".into(),
             starts,
         ));
@@ -643,6 +653,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         let res = sqp::solve(&fine, &z0, None, &opts);
         total_iter += res.iterations;
         qp_iter += res.qp_iterations;
+        eqp_iter += res.active_set_solves;
         (fine, res)
     };
     // Mesh refinement: cut the intervals whose local error is too large and solve again,
@@ -677,6 +688,7 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         let res = sqp::solve(&tr, &z0, None, &opts);
         total_iter += res.iterations;
         qp_iter += res.qp_iterations;
+        eqp_iter += res.active_set_solves;
         let e = if res.status.converged() {
             local_errors(&tr, &res.z)
         } else {
@@ -698,7 +710,14 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         s.duration,
         s.objective
     );
-    let mut sol = solution_from(&final_tr, &final_res, total_iter, qp_iter, chosen, starts);
+    let mut sol = solution_from(
+        &final_tr,
+        &final_res,
+        total_iter,
+        (qp_iter, eqp_iter),
+        chosen,
+        starts,
+    );
     sol.max_local_error = max_finite(&errors);
     sol.mesh = mesh;
     Ok(sol)
@@ -729,7 +748,7 @@ fn solution_from(
     tr: &Transcription,
     res: &SqpResult,
     total_iter: usize,
-    qp_iter: u64,
+    (qp_iter, eqp_iter): (u64, u64),
     chosen: String,
     starts: Vec<StartReport>,
 ) -> Solution {
@@ -752,6 +771,7 @@ fn solution_from(
         iterations: res.iterations,
         total_iterations: total_iter,
         qp_iterations: qp_iter,
+        active_set_solves: eqp_iter,
         chosen,
         starts,
         scheme: tr.scheme(),

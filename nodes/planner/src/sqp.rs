@@ -73,6 +73,8 @@ const STALLED_QP_COMPLEMENTARITY: f64 = 1e-6;
 const DELTA_MIN: f64 = 1e-20;
 /// Largest growth of the augmented-Lagrangian ρ over [`SqpOptions::augmented_rho`].
 const RHO_GROWTH: f64 = 1e2;
+/// ‖c‖∞ below which, after a full step, the QP multipliers are kept for the Hessian.
+const NEWTON_PRIMAL: f64 = 1e-4;
 /// Largest δ before the exact Hessian is given up for the iteration.
 const DELTA_MAX: f64 = 1e10;
 
@@ -278,6 +280,12 @@ pub struct IterLog {
     pub penalty: f64,
     /// Interior-point iterations of the QP(s) of this iteration.
     pub qp_iterations: u32,
+    /// LDLᵀ solves of the active-set QP method in this iteration (successful or not).
+    #[serde(default)]
+    pub active_set_solves: u32,
+    /// The step came from the active-set solve (not from clarabel).
+    #[serde(default)]
+    pub active_set: bool,
     /// The elastic (restoration) QP was used.
     pub elastic: bool,
     /// The step came from the exact-Hessian (augmented) QP.
@@ -305,8 +313,11 @@ pub struct SqpResult {
     pub bound_violation: f64,
     /// Major iterations.
     pub iterations: usize,
-    /// Interior-point iterations of all QPs.
+    /// Interior-point iterations of all clarabel QPs.
     pub qp_iterations: u64,
+    /// LDLᵀ solves of the active-set QP method (each about the cost of one
+    /// interior-point iteration on a smaller matrix).
+    pub active_set_solves: u64,
     /// Per-iteration log.
     pub history: Vec<IterLog>,
 }
@@ -350,11 +361,17 @@ impl Assembly {
         }
     }
 
-    fn matrix(&self, vals: &[f64]) -> CscMatrix<f64> {
+    /// nzval of the matrix with triplet values `vals` (duplicates summed).
+    fn values(&self, vals: &[f64]) -> Vec<f64> {
         let mut nz = vec![0.0; self.rowval.len()];
         for (k, &v) in vals.iter().enumerate() {
             nz[self.map[k]] += v;
         }
+        nz
+    }
+
+    fn matrix(&self, vals: &[f64]) -> CscMatrix<f64> {
+        let nz = self.values(vals);
         CscMatrix::new(
             self.rows,
             self.cols,
@@ -414,7 +431,9 @@ struct PStructure {
     /// KKT matrix `[H + δI, Jᵀ; J, −εI]` (upper triangle): hess triplets, then the free
     /// Jacobian entries, then the nf + m diagonal.
     kkt: Assembly,
-    kkt_perm: Option<Vec<usize>>,
+    /// LDLᵀ of the KKT matrix, kept across iterations: the pattern never changes, so
+    /// later factorisations only refactor the values (no ordering, no symbolic step).
+    kkt_fact: Option<QDLDLFactorisation<f64>>,
     m: usize,
 }
 
@@ -474,7 +493,7 @@ impl PStructure {
         ktrip.extend((0..nf + m).map(|i| (i, i)));
         Self {
             kkt: Assembly::new(nf + m, nf + m, &ktrip),
-            kkt_perm: None,
+            kkt_fact: None,
             m,
             asm: Assembly::new(nf, nf, &trip),
             hess_idx,
@@ -553,14 +572,7 @@ impl PStructure {
         }
         vals.extend(diag);
         vals.extend(std::iter::repeat_n(-1e-10, self.m));
-        let k = self.kkt.matrix(&vals);
-        let mut b = QDLDLSettingsBuilder::default();
-        b.regularize_enable(false);
-        if let Some(p) = self.kkt_perm.as_ref() {
-            b.perm(p.clone());
-        }
-        let settings = b.build().ok()?;
-        let mut f = QDLDLFactorisation::new(&k, Some(settings)).ok()?;
+        let f = self.kkt_factor(&vals)?;
         f.solve(rhs);
         let l = rhs[self.nf..].to_vec();
         l.iter().all(|v| v.is_finite()).then_some(l)
@@ -594,10 +606,301 @@ impl PStructure {
         }
         vals.extend(diag);
         vals.extend(std::iter::repeat_n(-1e-9, self.m));
-        let k = self.kkt.matrix(&vals);
         let n = self.nf;
-        positive_count(&k, &mut self.kkt_perm).is_some_and(|c| c == n)
+        self.kkt_factor(&vals)
+            .is_some_and(|f| f.D.iter().filter(|d| **d > 0.0).count() == n)
     }
+
+    /// LDLᵀ (no regularisation) of the KKT matrix with triplet values `vals`; None if a
+    /// pivot is zero or not finite. The first call orders and factors, later calls
+    /// refactor the values only.
+    fn kkt_factor(&mut self, vals: &[f64]) -> Option<&mut QDLDLFactorisation<f64>> {
+        let nz = self.kkt.values(vals);
+        self.kkt_refactor(&nz)
+    }
+
+    /// As [`Self::kkt_factor`] from the KKT matrix's nzval.
+    fn kkt_refactor(&mut self, nz: &[f64]) -> Option<&mut QDLDLFactorisation<f64>> {
+        if self.kkt_fact.is_none() {
+            // symbolic factorisation of the pattern (values only matter from refactor on)
+            let k = CscMatrix::new(
+                self.kkt.rows,
+                self.kkt.cols,
+                self.kkt.colptr.clone(),
+                self.kkt.rowval.clone(),
+                nz.to_vec(),
+            );
+            let mut b = QDLDLSettingsBuilder::default();
+            b.regularize_enable(false).logical(true);
+            self.kkt_fact = b
+                .build()
+                .ok()
+                .and_then(|st| QDLDLFactorisation::new(&k, Some(st)).ok());
+        }
+        let f = self.kkt_fact.as_mut()?;
+        let idx: Vec<usize> = (0..nz.len()).collect();
+        f.update_values(&idx, nz);
+        let ok = f.refactor().is_ok();
+        (ok && f.D.iter().all(|d| d.is_finite() && *d != 0.0)).then_some(f)
+    }
+
+    /// The QP `min ½pᵀ(H + δI)p + ∇fᵀp  s.t.  c + Jp = 0,  lb ≤ p ≤ ub` (free variables)
+    /// by a primal-dual active-set method (Hintermüller, Ito & Kunisch 2002) from the
+    /// working set `side` (+1 at the upper bound, −1 at the lower, 0 free; updated in
+    /// place). Each pass solves the equality-constrained QP of the working set with one
+    /// LDLᵀ of the KKT matrix (the working-set variables fixed at their bounds), refined
+    /// against the unregularised matrix; then bounds whose multiplier has the wrong sign
+    /// leave the set and violated bounds enter it. It ends when the set repeats: the KKT
+    /// conditions of the QP hold, and the inertia (nf, m) of that KKT matrix makes the
+    /// reduced Hessian positive definite, so p is the QP's strict local solution (the
+    /// one clarabel finds from the convexified problem).
+    ///
+    /// Fails (wrong inertia, singular matrix, inaccurate solve — also when the working
+    /// set's linearised constraints are inconsistent —, or [`EQP_MAX_SOLVES`] passes
+    /// without settling) with the number of LDLᵀ solves spent; the caller then solves the
+    /// QP with clarabel.
+    fn active_set_qp(&mut self, d: &EqpData, side: &mut [i8]) -> Result<EqpSol, usize> {
+        let nf = self.nf;
+        let m = self.m;
+        let gscale = 1.0 + d.grad_free.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let cscale = 1.0 + inf_norm(d.c);
+        // The working set before the last additions (with the last releases) and the
+        // additions (variable, side, violation), most violated first.
+        let mut prev_side = side.to_vec();
+        let mut added: Vec<(usize, i8, f64)> = Vec::new();
+        for solves in 1..=EQP_MAX_SOLVES {
+            let t: Vec<f64> = (0..nf)
+                .map(|i| match side[i] {
+                    1 => d.ub[i],
+                    -1 => d.lb[i],
+                    _ => 0.0,
+                })
+                .collect();
+            if t.iter().any(|v| !v.is_finite()) {
+                return Err(solves - 1);
+            }
+            let mut vals = Vec::with_capacity(self.hess_idx.len() + self.jentries.len() + nf + m);
+            let mut rhs: Vec<f64> = (0..nf)
+                .map(|i| if side[i] != 0 { t[i] } else { -d.grad_free[i] })
+                .collect();
+            rhs.extend(d.c.iter().map(|v| -v));
+            for &k in &self.hess_idx {
+                let (a, b) = (d.hpat[k].0, d.hpat[k].1);
+                let (pa, pb) = (d.pos[a].unwrap_or(0), d.pos[b].unwrap_or(0));
+                let h = d.hess[k];
+                match (side[pa] != 0, side[pb] != 0) {
+                    (false, false) => vals.push(h),
+                    (true, false) => {
+                        vals.push(0.0);
+                        rhs[pb] -= h * t[pa];
+                    }
+                    (false, true) => {
+                        vals.push(0.0);
+                        rhs[pa] -= h * t[pb];
+                    }
+                    (true, true) => vals.push(0.0),
+                }
+            }
+            for e in &self.jentries {
+                let jv: f64 = e.2.iter().map(|&k| d.jac[k]).sum();
+                if side[e.1] != 0 {
+                    vals.push(0.0);
+                    rhs[nf + e.0] -= jv * t[e.1];
+                } else {
+                    vals.push(jv);
+                }
+            }
+            vals.extend((0..nf).map(|i| if side[i] != 0 { 1.0 } else { d.delta }));
+            vals.extend(std::iter::repeat_n(-EQP_EPS, m));
+            let nz = self.kkt.values(&vals);
+            let Some(f) = self.kkt_refactor(&nz) else {
+                return Err(solves);
+            };
+            if f.D.iter().filter(|v| **v > 0.0).count() != nf {
+                return Err(solves);
+            }
+            let mut x = rhs.clone();
+            f.solve(&mut x);
+            // Iterative refinement against the matrix without the −εI block.
+            let (colptr, rowval) = (&self.kkt.colptr, &self.kkt.rowval);
+            for _ in 0..3 {
+                let mut r = rhs.clone();
+                for col in 0..nf + m {
+                    for idx in colptr[col]..colptr[col + 1] {
+                        let row = rowval[idx];
+                        let mut v = nz[idx];
+                        if row == col && row >= nf {
+                            v = 0.0;
+                        }
+                        r[row] -= v * x[col];
+                        if row != col {
+                            r[col] -= v * x[row];
+                        }
+                    }
+                }
+                if inf_norm(&r) <= 1e-14 * (gscale + cscale) {
+                    break;
+                }
+                let Some(f) = self.kkt_fact.as_mut() else {
+                    return Err(solves);
+                };
+                f.solve(&mut r);
+                for (xi, ri) in x.iter_mut().zip(&r) {
+                    *xi += ri;
+                }
+            }
+            if x.iter().any(|v| !v.is_finite()) {
+                return Err(solves);
+            }
+            let mut p = x[..nf].to_vec();
+            for i in 0..nf {
+                if side[i] != 0 {
+                    p[i] = t[i];
+                }
+            }
+            let lambda = x[nf..].to_vec();
+            // Stationarity g + (H + δI)p + Jᵀλ on every free variable: 0 off the working
+            // set, minus the bound multiplier on it.
+            let mut st: Vec<f64> = (0..nf).map(|i| d.grad_free[i] + d.delta * p[i]).collect();
+            for &k in &self.hess_idx {
+                let (Some(pa), Some(pb)) = (d.pos[d.hpat[k].0], d.pos[d.hpat[k].1]) else {
+                    continue;
+                };
+                let h = d.hess[k];
+                st[pa] += h * p[pb];
+                if pa != pb {
+                    st[pb] += h * p[pa];
+                }
+            }
+            let mut lin = d.c.to_vec();
+            for e in &self.jentries {
+                let jv: f64 = e.2.iter().map(|&k| d.jac[k]).sum();
+                st[e.1] += jv * lambda[e.0];
+                lin[e.0] += jv * p[e.1];
+            }
+            let free_res = (0..nf)
+                .filter(|&i| side[i] == 0)
+                .fold(0.0f64, |a, i| a.max(st[i].abs()));
+            let con_res = inf_norm(&lin);
+            if con_res > EQP_TOL * cscale && added.len() > 1 {
+                // The bounds added last made the working set's equalities inconsistent
+                // (fixing too many variables): back to the last set with only the more
+                // violated half of them (the releases stay).
+                added.truncate(added.len() / 2);
+                side.copy_from_slice(&prev_side);
+                for &(i, s, _) in &added {
+                    side[i] = s;
+                }
+                continue;
+            }
+            if free_res > EQP_TOL * gscale || con_res > EQP_TOL * cscale {
+                return Err(solves);
+            }
+            let nu: Vec<f64> = (0..nf)
+                .map(|i| if side[i] != 0 { -st[i] } else { 0.0 })
+                .collect();
+            let tol_mu = 1e-10 * gscale;
+            added.clear();
+            let mut changed = false;
+            for i in 0..nf {
+                let new = match side[i] {
+                    1 if nu[i] < -tol_mu => 0,
+                    -1 if nu[i] > tol_mu => 0,
+                    0 if p[i] > d.ub[i] + 1e-10 * (1.0 + d.ub[i].abs()) => {
+                        added.push((i, 1, p[i] - d.ub[i]));
+                        0
+                    }
+                    0 if p[i] < d.lb[i] - 1e-10 * (1.0 + d.lb[i].abs()) => {
+                        added.push((i, -1, d.lb[i] - p[i]));
+                        0
+                    }
+                    s => s,
+                };
+                if new != side[i] {
+                    side[i] = new;
+                    changed = true;
+                }
+            }
+            // side now has the releases; prev_side is the set they apply to
+            prev_side.copy_from_slice(side);
+            added.sort_by(|a, b| b.2.total_cmp(&a.2).then(a.0.cmp(&b.0)));
+            for &(i, s, _) in &added {
+                side[i] = s;
+                changed = true;
+            }
+            if !changed {
+                return Ok(EqpSol {
+                    p,
+                    lambda,
+                    nu,
+                    lin_infeas: l1_norm(&lin),
+                    solves,
+                });
+            }
+        }
+        Err(EQP_MAX_SOLVES)
+    }
+}
+
+/// Relative accuracy of the active-set solve's stationarity and constraint residuals
+/// (clarabel's default feasibility tolerance).
+const EQP_TOL: f64 = 1e-8;
+
+/// Largest number of working-set passes of [`PStructure::active_set_qp`].
+const EQP_MAX_SOLVES: usize = 30;
+/// −ε of the KKT matrix's constraint block in the active-set solve (refined away).
+const EQP_EPS: f64 = 1e-9;
+
+/// Inputs of [`PStructure::active_set_qp`]; vectors over the free variables unless said.
+struct EqpData<'a> {
+    hpat: &'a [(usize, usize)],
+    hess: &'a [f64],
+    jac: &'a [f64],
+    grad_free: &'a [f64],
+    /// Constraint values (length m).
+    c: &'a [f64],
+    /// Step bounds `lb ≤ p ≤ ub` (±∞ where none).
+    lb: &'a [f64],
+    ub: &'a [f64],
+    pos: &'a [Option<usize>],
+    delta: f64,
+}
+
+/// The QP solution (in all n variables) of an active-set solve with final working set
+/// `side`.
+fn eqp_solution(e: EqpSol, free: &[usize], side: &[i8], n: usize) -> QpSol {
+    let mut p = vec![0.0; n];
+    let mut mu = vec![0.0; n];
+    let mut mu_lo = vec![0.0; n];
+    let mut mu_hi = vec![0.0; n];
+    for (fi, &i) in free.iter().enumerate() {
+        p[i] = e.p[fi];
+        match side[fi] {
+            1 => mu_hi[i] = e.nu[fi].max(0.0),
+            -1 => mu_lo[i] = (-e.nu[fi]).max(0.0),
+            _ => {}
+        }
+        mu[i] = mu_hi[i] - mu_lo[i];
+    }
+    QpSol {
+        p,
+        lambda: e.lambda,
+        mu,
+        mu_lo,
+        mu_hi,
+        lin_infeas: e.lin_infeas,
+        iterations: 0,
+    }
+}
+
+/// Solution of [`PStructure::active_set_qp`] in the free variables.
+struct EqpSol {
+    p: Vec<f64>,
+    lambda: Vec<f64>,
+    /// Net bound multiplier (upper − lower) per free variable.
+    nu: Vec<f64>,
+    lin_infeas: f64,
+    solves: usize,
 }
 
 /// Solution of one QP.
@@ -913,6 +1216,12 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
     // full step. With R = 0 the input has no curvature of its own and the QP steps run
     // from bound to bound, so that most of them were cut to α ≈ 1e-3.
     let mut prox = 0.0f64;
+    // Working set of the active-set QP solve (per free variable: +1 upper, −1 lower bound,
+    // 0 free), from the last QP solution.
+    let mut side = vec![0i8; free.len()];
+    let mut eqp_total: u64 = 0;
+    // The last step was a full, non-elastic one.
+    let mut last_full_step = false;
 
     nlp.constraints(&z, &mut c);
     let mut f = nlp.objective(&z);
@@ -933,7 +1242,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                   c: &[f64],
                   dual: f64,
                   it: usize,
-                  qp: u64,
+                  (qp, eqp): (u64, u64),
                   history: Vec<IterLog>| {
         let bv = bound_violation(&z);
         SqpResult {
@@ -946,6 +1255,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             lambda,
             iterations: it,
             qp_iterations: qp,
+            active_set_solves: eqp,
             history,
         }
     };
@@ -958,7 +1268,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             &c,
             dual_res,
             0,
-            0,
+            (0, 0),
             history,
         );
     }
@@ -986,14 +1296,20 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 &c,
                 dual_res,
                 it,
-                qp_total,
+                (qp_total, eqp_total),
                 history,
             );
         }
         // Least-squares multipliers λ = argmin ‖∇f + μ + Jᵀλ‖ (μ of the last QP) for the
         // Hessian: independent of the last QP's regularisation, which otherwise feeds back
         // (large δ → large QP multipliers → larger indefinite Hessian → larger δ).
-        if have_exact && it > 0 {
+        // Once the last step was a full one at a nearly feasible point, the multipliers
+        // the step carried (the QP's) are kept instead: Newton's method on the KKT
+        // conditions needs them for its fast local convergence. Measured (triple, R = 0,
+        // 100 intervals, 2.0 s guess): 74 SQP iterations in all instead of 293, where the
+        // least-squares estimate, inconsistent with the step, made the last phase creep.
+        let keep_qp_multipliers = last_full_step && inf_norm(&c) < NEWTON_PRIMAL;
+        if have_exact && it > 0 && !keep_qp_multipliers {
             let mut rhs: Vec<f64> = free.iter().map(|&i| -grad[i]).collect();
             rhs.extend(std::iter::repeat_n(0.0, m));
             let ls = pstruct.least_squares_multipliers(&jac, &active, &pos, &mut rhs);
@@ -1030,6 +1346,14 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             pq: None,
         };
         let mut qp_it = 0u32;
+        let mut eqp_it = 0u32;
+        let mut eqp_used = false;
+        let grad_free: Vec<f64> = free.iter().map(|&i| grad[i]).collect();
+        let ub_step: Vec<f64> = free.iter().map(|&i| (hi[i] - z[i]).min(limit[i])).collect();
+        let lb_step: Vec<f64> = free
+            .iter()
+            .map(|&i| -(z[i] - lo[i]).min(limit[i]))
+            .collect();
         let c1 = l1_norm(&c);
         // With the exact Hessian the regular QP is tried first every iteration
         // (restoration only when needed); otherwise restoration continues until the
@@ -1071,6 +1395,39 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 };
                 if delta > DELTA_MAX || trials > 40 {
                     break;
+                }
+            }
+            // The QP by the active-set method from the last working set: one LDLᵀ per
+            // pass instead of clarabel's interior-point iterations (15–40 on these QPs).
+            if ok && pass == 1 {
+                let eqp_in = EqpData {
+                    hpat: &hpat,
+                    hess: &hess_exact,
+                    jac: &jac,
+                    grad_free: &grad_free,
+                    c: &c,
+                    lb: &lb_step,
+                    ub: &ub_step,
+                    pos: &pos,
+                    delta,
+                };
+                let mut trial_side = side.clone();
+                match pstruct.active_set_qp(&eqp_in, &mut trial_side) {
+                    Ok(e) => {
+                        eqp_it += e.solves as u32;
+                        side = trial_side;
+                        sol = Some(eqp_solution(e, &free, &side, n));
+                        exact_used = true;
+                        eqp_used = true;
+                        break;
+                    }
+                    // Not settled, wrong inertia, or a working set whose linearised
+                    // constraints are inconsistent (then the QP may be infeasible and
+                    // need the elastic QP): clarabel. Measured: an elastic variant of
+                    // the active-set method (rows relaxed at |λ_r| > ν) cycled on these
+                    // QPs, and a quadratic-penalty restoration step ended one start of
+                    // the R = 0 swing-up as falsely infeasible.
+                    Err(k) => eqp_it += k as u32,
                 }
             }
             // ρ of the augmented term: raised until P is positive definite (Finsler),
@@ -1182,7 +1539,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                             &c,
                             dual_res,
                             it,
-                            qp_total,
+                            (qp_total, eqp_total),
                             history,
                         )
                     }
@@ -1207,7 +1564,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                                 &c,
                                 dual_res,
                                 it,
-                                qp_total,
+                                (qp_total, eqp_total),
                                 history,
                             );
                         }
@@ -1219,7 +1576,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                             &c,
                             dual_res,
                             it,
-                            qp_total,
+                            (qp_total, eqp_total),
                             history,
                         );
                     }
@@ -1235,11 +1592,24 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 &c,
                 dual_res,
                 it,
-                qp_total,
+                (qp_total, eqp_total),
                 history,
             );
         };
         qp_total += qp_it as u64;
+        eqp_total += eqp_it as u64;
+        if !eqp_used {
+            for (fi, &i) in free.iter().enumerate() {
+                let tol = 1e-7 * (1.0 + (z[i] + sol.p[i]).abs());
+                side[fi] = if sol.mu_hi[i] > 1e-9 && (ub_step[fi] - sol.p[i]).abs() <= tol {
+                    1
+                } else if sol.mu_lo[i] > 1e-9 && (sol.p[i] - lb_step[fi]).abs() <= tol {
+                    -1
+                } else {
+                    0
+                };
+            }
+        }
         last_mu.clone_from(&sol.mu);
         last_mu_lo.clone_from(&sol.mu_lo);
         last_mu_hi.clone_from(&sol.mu_hi);
@@ -1282,6 +1652,8 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             step_norm: pnorm,
             penalty: if elastic { elastic_nu } else { nu },
             qp_iterations: qp_it,
+            active_set_solves: eqp_it,
+            active_set: eqp_used,
             elastic,
             exact: exact_used,
             delta: last_delta,
@@ -1296,7 +1668,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 &c,
                 dual_res,
                 it,
-                qp_total,
+                (qp_total, eqp_total),
                 history,
             );
         }
@@ -1330,7 +1702,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 &c,
                 dual_res,
                 it,
-                qp_total,
+                (qp_total, eqp_total),
                 history,
             );
         }
@@ -1427,31 +1799,63 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                     for (k, &(r, cc)) in jpat.iter().enumerate() {
                         c_soc[r] -= jac[k] * sol.p[cc];
                     }
-                    let pq_soc = exact_used.then(|| {
-                        pstruct.build(
-                            &hess_exact,
-                            &jac,
-                            &grad,
-                            &c_soc,
-                            &z,
-                            &free,
-                            &act,
-                            &pos,
-                            rho_aug,
-                            last_delta,
-                        )
-                    });
-                    let d2 = match &pq_soc {
-                        Some(pq) => QpData {
+                    let soc = if eqp_used {
+                        // same matrix, new right-hand side, from the step's working set
+                        let eqp_in = EqpData {
+                            hpat: &hpat,
+                            hess: &hess_exact,
+                            jac: &jac,
+                            grad_free: &grad_free,
                             c: &c_soc,
-                            aug: rho_aug,
-                            pq: Some(pq),
-                            ..data
-                        },
-                        None => QpData { c: &c_soc, ..data },
+                            lb: &lb_step,
+                            ub: &ub_step,
+                            pos: &pos,
+                            delta: last_delta,
+                        };
+                        let mut soc_side = side.clone();
+                        match pstruct.active_set_qp(&eqp_in, &mut soc_side) {
+                            Ok(e) => {
+                                eqp_total += e.solves as u64;
+                                Some(eqp_solution(e, &free, &soc_side, n))
+                            }
+                            Err(k) => {
+                                eqp_total += k as u64;
+                                None
+                            }
+                        }
+                    } else {
+                        let pq_soc = exact_used.then(|| {
+                            pstruct.build(
+                                &hess_exact,
+                                &jac,
+                                &grad,
+                                &c_soc,
+                                &z,
+                                &free,
+                                &act,
+                                &pos,
+                                rho_aug,
+                                last_delta,
+                            )
+                        });
+                        let d2 = match &pq_soc {
+                            Some(pq) => QpData {
+                                c: &c_soc,
+                                aug: rho_aug,
+                                pq: Some(pq),
+                                ..data
+                            },
+                            None => QpData { c: &c_soc, ..data },
+                        };
+                        match solve_qp(&d2, None, opts) {
+                            QpOutcome::Solved(s2) => {
+                                qp_total += s2.iterations as u64;
+                                Some(s2)
+                            }
+                            _ => None,
+                        }
                     };
-                    if let QpOutcome::Solved(s2) = solve_qp(&d2, None, opts) {
-                        qp_total += s2.iterations as u64;
+                    if let Some(s2) = soc {
                         let mut zs = vec![0.0; n];
                         for i in 0..n {
                             zs[i] = (z[i] + s2.p[i]).clamp(lo[i].min(hi[i]), hi[i].max(lo[i]));
@@ -1493,11 +1897,12 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                 &c,
                 dual_res,
                 it + 1,
-                qp_total,
+                (qp_total, eqp_total),
                 history,
             );
         }
         log.step = alpha;
+        last_full_step = alpha >= 1.0 && !elastic;
         if exact_used {
             if alpha >= 1.0 {
                 prox = if prox > 1e-8 { prox / 10.0 } else { 0.0 };
@@ -1528,7 +1933,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         &c,
         dual_res,
         it,
-        qp_total,
+        (qp_total, eqp_total),
         history,
     )
 }
@@ -1612,6 +2017,151 @@ mod tests {
         fn constraint_name(&self, _: usize) -> String {
             "circle".into()
         }
+    }
+
+    /// The active-set QP method against clarabel on random strictly convex QPs with
+    /// equality constraints and bounds (a second code path: interior point on the same
+    /// QP). Some bounds bind in every instance, so the working set has to move.
+    #[test]
+    fn active_set_qp_matches_clarabel() {
+        let (n, m) = (12, 4);
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let hpat: Vec<(usize, usize)> = (0..n).flat_map(|a| (a..n).map(move |b| (a, b))).collect();
+        let jpat: Vec<(usize, usize)> = (0..m).flat_map(|r| (0..n).map(move |c| (r, c))).collect();
+        let pos: Vec<Option<usize>> = (0..n).map(Some).collect();
+        let free: Vec<usize> = (0..n).collect();
+        let mut total_active = 0;
+        let mut gave_up = 0;
+        for instance in 0..20 {
+            // H = BᵀB + 0.1 I, upper triangle in hpat order
+            let b: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+            let hess: Vec<f64> = hpat
+                .iter()
+                .map(|&(r, c)| {
+                    (0..n).map(|k| b[k * n + r] * b[k * n + c]).sum::<f64>()
+                        + if r == c { 0.1 } else { 0.0 }
+                })
+                .collect();
+            let jac: Vec<f64> = jpat.iter().map(|_| rnd()).collect();
+            // from a few binding bounds to half of them binding
+            let gscale = 2.0 + instance as f64;
+            let grad: Vec<f64> = (0..n).map(|_| gscale * rnd()).collect();
+            let c: Vec<f64> = (0..m).map(|_| 0.3 * rnd()).collect();
+            let z = vec![0.0; n];
+            let (lo, hi) = (vec![-1.0; n], vec![1.0; n]);
+            let limit = vec![f64::INFINITY; n];
+            let mut jrows: Vec<Vec<usize>> = vec![Vec::new(); m];
+            for (k, &(r, _)) in jpat.iter().enumerate() {
+                jrows[r].push(k);
+            }
+            let d = QpData {
+                limit: &limit,
+                free: &free,
+                pos: &pos,
+                z: &z,
+                lo: &lo,
+                hi: &hi,
+                grad: &grad,
+                c: &c,
+                jpat: &jpat,
+                jac: &jac,
+                hpat: &hpat,
+                hess: &hess,
+                aug: 0.0,
+                active: &[],
+                jrows: &jrows,
+                pq: None,
+            };
+            let QpOutcome::Solved(reference) = solve_qp(&d, None, &SqpOptions::default()) else {
+                panic!("instance {instance}: clarabel did not solve the QP");
+            };
+            let mut ps = PStructure::new(n, m, &pos, &hpat, &jpat);
+            let e = EqpData {
+                hpat: &hpat,
+                hess: &hess,
+                jac: &jac,
+                grad_free: &grad,
+                c: &c,
+                lb: &lo,
+                ub: &hi,
+                pos: &pos,
+                delta: 0.0,
+            };
+            let mut side = vec![0i8; n];
+            // It may give up (then clarabel solves the QP in the SQP), but not often.
+            let Ok(sol) = ps.active_set_qp(&e, &mut side) else {
+                gave_up += 1;
+                continue;
+            };
+            total_active += side.iter().filter(|s| **s != 0).count();
+            for i in 0..n {
+                assert!(
+                    // clarabel stops 1e-6 inside a bound whose multiplier is ~0
+                    (sol.p[i] - reference.p[i]).abs() < 1e-5,
+                    "instance {instance}: p[{i}] {} vs clarabel {}",
+                    sol.p[i],
+                    reference.p[i]
+                );
+                assert!(
+                    (sol.nu[i] - reference.mu[i]).abs() < 1e-5 * (1.0 + reference.mu[i].abs()),
+                    "instance {instance}: bound multiplier {i}: {} vs clarabel {}",
+                    sol.nu[i],
+                    reference.mu[i]
+                );
+            }
+            for r in 0..m {
+                assert!(
+                    (sol.lambda[r] - reference.lambda[r]).abs()
+                        < 1e-5 * (1.0 + reference.lambda[r].abs()),
+                    "instance {instance}: lambda[{r}] {} vs clarabel {}",
+                    sol.lambda[r],
+                    reference.lambda[r]
+                );
+            }
+            assert!(
+                sol.lin_infeas < 1e-9,
+                "instance {instance}: ‖c + Jp‖₁ = {}",
+                sol.lin_infeas
+            );
+        }
+        assert!(
+            gave_up <= 2,
+            "the active-set method gave up on {gave_up} of 20 QPs"
+        );
+        assert!(
+            total_active >= 40,
+            "too few binding bounds ({total_active}) to test the method"
+        );
+    }
+
+    /// A QP whose equality constraints contradict its bounds has no solution: the
+    /// active-set method must give up (and leave the QP to clarabel), not return a step.
+    #[test]
+    fn active_set_qp_gives_up_on_an_infeasible_qp() {
+        // p0 + p1 = −c = 3 with |p_i| ≤ 1
+        let hpat = vec![(0, 0), (1, 1)];
+        let jpat = vec![(0, 0), (0, 1)];
+        let pos = vec![Some(0), Some(1)];
+        let mut ps = PStructure::new(2, 1, &pos, &hpat, &jpat);
+        let e = EqpData {
+            hpat: &hpat,
+            hess: &[1.0, 1.0],
+            jac: &[1.0, 1.0],
+            grad_free: &[0.0, 0.0],
+            c: &[-3.0],
+            lb: &[-1.0, -1.0],
+            ub: &[1.0, 1.0],
+            pos: &pos,
+            delta: 0.0,
+        };
+        let mut side = vec![0i8; 2];
+        assert!(ps.active_set_qp(&e, &mut side).is_err());
     }
 
     #[test]
