@@ -9,7 +9,10 @@ relative coordinates by S), so the comparison is also a check of the Rust model.
 start from the same smooth guesses (cosine blend, T = each of --guesses, default 2.5 s) and
 keep the lowest cost: the planner as one multi-start run (with its homotopy in R from
 --homotopy-r, default R itself, i.e. none), IPOPT cold from each guess.
-Prints both solve times and T side by side and the ratio.
+Prints both solve times and T side by side and the ratio. Then IPOPT once more, started
+from the planner's solution: if it stays there (same T, few iterations), the planner's
+optimum is a KKT point of IPOPT's own transcription and model too (an independent check of
+T, whichever solver found the better optimum).
 
     launch-scripts/bench-planner [--rig FILE] [--R 0.1] [--intervals 30] [--max-rate 20]
                                  [--guesses 2.5[,T2..]] [--homotopy-r R0]
@@ -53,7 +56,7 @@ def model(rig):
     return n, ca.Function("f", [x, u], [xdot])
 
 
-def casadi_solve(rig, R, K, t0, max_rate):
+def casadi_solve(rig, R, K, t0, max_rate, init=None):
     n, f = model(rig); nx = 2 * n + 3; lim = rig["limits"]
     P = 2 * K + 1
     opti = ca.Opti()
@@ -83,6 +86,10 @@ def casadi_solve(rig, R, K, t0, max_rate):
         opti.set_initial(X[1, j], -math.pi + math.pi * s)
         opti.set_initial(X[n + 2, j], math.pi * sd)
     opti.set_initial(T, t0)
+    if init is not None:  # a planner solution on the same grid (2K + 1 points)
+        opti.set_initial(X, ca.DM(init["states"]).T)
+        opti.set_initial(U, ca.DM(init["inputs"]).T)
+        opti.set_initial(T, init["duration"])
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 3000, "tol": 1e-8})
     t = time.perf_counter()
     try:
@@ -134,6 +141,11 @@ def main():
     print(f"{'pendulum_planner SQP':<22} {str(p['status']):<24} {p['duration']:>9.5f} {p['total_iterations']:>7} {rust_s:>9.2f}")
     print(f"{'CasADi + IPOPT (best)':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
     print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f}; |T difference| = {abs(p['duration'] - c['T']):.2e} s")
+    if len(p["states"]) == 2 * a.intervals + 1:
+        w = casadi_solve(rig, a.R, a.intervals, p["duration"], a.max_rate, init=p)
+        print(f"IPOPT from the planner's solution: {w['status']}, T = {w['T']:.5f} s, "
+              f"{w['iterations']} iterations, {w['seconds']:.2f} s; "
+              f"|T - planner T| = {abs(w['T'] - p['duration']):.2e} s")
 
 
 if __name__ == "__main__":

@@ -45,6 +45,23 @@
 //! swing-up, R = 0.1, HS 30, from the smooth guess): 50 iterations, 0.8 s, against 382
 //! iterations with the convexified Hessian.
 //!
+//! QP solves: with the exact Hessian each QP is first solved by a primal-dual active-set
+//! method (Hintermüller, Ito & Kunisch 2002) warm-started from the last QP's active bounds:
+//! one LDLᵀ of the KKT matrix `[H + δI, Jᵀ; J, 0]` per working-set pass (working-set
+//! variables fixed at their bounds, QDLDL refactoring the values of one symbolic
+//! factorisation, refined against the unregularised matrix). A pass whose added bounds make
+//! the linearised constraints inconsistent is redone with the more violated half of them.
+//! It ends when the working set repeats, the KKT matrix then having inertia (nf, m), i.e.
+//! the step is the QP's strict local solution. If it does not settle in 30 passes, the
+//! inertia is wrong, or the working set stays inconsistent (the QP may be infeasible),
+//! clarabel solves the QP as described above (the elastic QP only in clarabel). After a
+//! full step at ‖c‖∞ < 1e-4 the Hessian keeps the QP multipliers (the least-squares ones,
+//! inconsistent with the step, made the last phase creep). Measured (triple swing-up,
+//! R = 0, 100 intervals, homotopy from R = 1e-3, the 2.0 s guess; same optimum T =
+//! 1.4208 s): 66 SQP iterations, 232 clarabel interior-point iterations and 309
+//! active-set solves in 1.75 s, against 374 SQP and 12 067 interior-point iterations in
+//! 52 s with clarabel alone.
+//!
 //! Never panics on bad data: non-finite values, QP failures and an exhausted line search
 //! are reported as [`SqpStatus`].
 
@@ -73,6 +90,10 @@ const STALLED_QP_COMPLEMENTARITY: f64 = 1e-6;
 const DELTA_MIN: f64 = 1e-20;
 /// Largest growth of the augmented-Lagrangian ρ over [`SqpOptions::augmented_rho`].
 const RHO_GROWTH: f64 = 1e2;
+/// Gap and feasibility tolerance of clarabel on the elastic QP (1e-8 on the others).
+/// Measured (triple swing-up, R = 0, 100 intervals, four guesses 1.5–3 s): 40 s in all
+/// and the best T 1.2541 s, against 56 s and 1.4208 s at 1e-8.
+const ELASTIC_QP_TOL: f64 = 1e-6;
 /// ‖c‖∞ below which, after a full step, the QP multipliers are kept for the Hessian.
 const NEWTON_PRIMAL: f64 = 1e-4;
 /// Largest δ before the exact Hessian is given up for the iteration.
@@ -1074,10 +1095,20 @@ fn qp_with_objective(
         SupportedConeT::ZeroConeT(m),
         SupportedConeT::NonnegativeConeT(row - m),
     ];
+    // The elastic QP is a restoration step: clarabel's default 1e-8 gap and feasibility
+    // tolerances cost it 70–130 interior-point iterations on the triple's QPs.
+    let tol = if elastic.is_some() {
+        ELASTIC_QP_TOL
+    } else {
+        1e-8
+    };
     let settings = match DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(opts.qp_max_iter)
         .presolve_enable(false)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
         .build()
     {
         Ok(s) => s,
