@@ -1,12 +1,12 @@
 //! Paper 1's experiment in lockstep, through the `pendulum` binary: plan the triple
 //! pendulum's swing-up (down-down-down → up-up-up, R = 0.1, 100 Hermite–Simpson intervals,
-//! joint rates ≤ 20 rad/s by default), then run it in one process on the simulated rig
+//! joint rates ≤ 20 rad/s by default, |y| ≤ 0.4 m), then run it in one process on the simulated rig
 //! (plant → estimator → 2-DOF controller) with `pendulum sweep`.
 //!
 //! Checks: the plan converges and is usable; on the exact plant every run succeeds (every
 //! link within 2° of upright for 10 s after T, the cart inside the rail); with ±5 %
 //! parameter error on every mass, length, centre of mass and inertia, ±1° start error and
-//! 1 count of encoder noise, at least 18 of 20 seeded runs succeed (measured: 194/200 with
+//! 1 count of encoder noise, at least 18 of 20 seeded runs succeed (measured: 192/200 with
 //! seed 1 over 200 runs); feedforward only on the same perturbed plants fails in most runs
 //! (it follows the plan for a while, then departs).
 
@@ -62,6 +62,9 @@ fn triple_swingup_two_dof_succeeds_and_feedforward_only_departs() {
         "0.1",
         "--intervals",
         "100",
+        // inside the controller's safe stop at 0.45 m (as the swing-up scripts plan)
+        "--ymax",
+        "0.4",
         "--out",
         plan.to_str().unwrap(),
     ]);

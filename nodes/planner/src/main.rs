@@ -31,6 +31,8 @@ usage: pendulum-planner --rig FILE [options]
   --intervals N       collocation intervals (default 60)
   --scheme S          hermite-simpson (default) or trapezoidal
   --max-rate W        bound on every |joint rate| [rad/s] (default 20; 0: free)
+  --ymax Y            bound on the cart's |y| in the plan [m] (default: the rig's limit;
+                      the swing-up scripts use 0.4, inside the controller's safe stop)
   --refinements K     mesh refinement rounds (default 0)
   --lq-q Q,..         TVLQR weights: diagonal of Q, 2N+3 values (default 200 on y and the
                       angles, 1 on the rates, 10 on int y)
@@ -158,6 +160,14 @@ fn run() -> anyhow::Result<()> {
         pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE,
     )?;
     req.max_joint_rate = (rate > 0.0).then_some(rate);
+    req.limits.position = args.get("ymax", req.limits.position)?;
+    if !(req.limits.position > 0.0 && req.limits.position <= rig.limits.position) {
+        anyhow::bail!(
+            "--ymax {}: must be in (0, {}] m (the rig's limit)",
+            req.limits.position,
+            rig.limits.position
+        );
+    }
     req.max_refinements = args.get("refinements", 0)?;
     let lq_q = args.opt("lq-q");
     let lq_r: Option<f64> = match args.opt("lq-r") {
