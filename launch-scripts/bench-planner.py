@@ -9,7 +9,8 @@ relative coordinates by S), so the comparison is also a check of the Rust model.
 start from the same smooth guesses (cosine blend, T = each of --guesses, default 2.5 s) and
 keep the lowest cost: the planner as one multi-start run (with its homotopy in R from
 --homotopy-r, default R itself, i.e. none), IPOPT cold from each guess.
-Prints both solve times and T side by side and the ratio. Then IPOPT once more, started
+Prints both solve times (the planner's NLP time from its plan file, `nlp_seconds`) and T side
+by side and the ratio. Then IPOPT once more, started
 from the planner's solution: if it stays there (same T, few iterations), the planner's
 optimum is a KKT point of IPOPT's own transcription and model too (an independent check of
 T, whichever solver found the better optimum).
@@ -124,8 +125,10 @@ def main():
                         str(a.intervals), "--homotopy-r", str(max(r0, 1e-12)), "--guesses", a.guesses,
                         "--max-rate", str(a.max_rate), "--out", str(out)],
                        check=False, stdout=subprocess.DEVNULL)
-        rust_s = time.perf_counter() - t
+        rust_wall = time.perf_counter() - t
         p = json.loads(out.read_text())
+    # the NLP solves alone (as IPOPT's time is), without re-simulation and gains
+    rust_s = p.get("nlp_seconds") or rust_wall
     runs = [casadi_solve(rig, a.R, a.intervals, g, a.max_rate) for g in guesses]
     for g, r in zip(guesses, runs):
         print(f"IPOPT from T guess {g} s: {r['status']}, T = {r['T']:.5f} s, "
@@ -140,7 +143,9 @@ def main():
     print(f"{'solver':<22} {'status':<24} {'T [s]':>9} {'iters':>7} {'time [s]':>9}")
     print(f"{'pendulum_planner SQP':<22} {str(p['status']):<24} {p['duration']:>9.5f} {p['total_iterations']:>7} {rust_s:>9.2f}")
     print(f"{'CasADi + IPOPT (best)':<22} {c['status']:<24} {c['T']:>9.5f} {c['iterations']:>7} {c['seconds']:>9.2f}")
-    print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f}; |T difference| = {abs(p['duration'] - c['T']):.2e} s")
+    print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f} (NLP solve times; the planner's "
+          f"whole run with re-simulation and gains: {rust_wall:.2f} s); |T difference| = "
+          f"{abs(p['duration'] - c['T']):.2e} s")
     if len(p["states"]) == 2 * a.intervals + 1:
         w = casadi_solve(rig, a.R, a.intervals, p["duration"], a.max_rate, init=p)
         print(f"IPOPT from the planner's solution: {w['status']}, T = {w['T']:.5f} s, "

@@ -5,9 +5,9 @@
 use std::time::Instant;
 
 use anyhow::Context as _;
-use pendulum_model::Rig;
-use pendulum_planner::plan::{make_plan, PlanFile};
-use pendulum_planner::planner::PlanRequest;
+use pendulum_model::{CartPendulum, Rig};
+use pendulum_planner::plan::{finish_plan, PlanFile};
+use pendulum_planner::planner::{plan, PlanError, PlanRequest};
 use pendulum_planner::sqp::Globalisation;
 use pendulum_planner::tvlqr::LqWeights;
 use pendulum_planner::verify::VerifyOptions;
@@ -101,7 +101,7 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
         "status {}; T = {:.4} s; cost {:.5}; int u^2 dt = {:.3}; max|u| = {:.2} m/s^2; \
          iterations {} (all starts {}, QP {} + {} active-set solves); |c| = {:.1e}, dual {:.1e}, bounds {:.1e}; \
          mesh {}; local error {}; re-simulation error <= {} s: {}, max {}; closed loop {}; \
-         P(t) min eig {}; solve {:.2} s",
+         P(t) min eig {}; solve {:.2} s{}",
         p.status,
         p.duration,
         p.objective,
@@ -135,7 +135,9 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
         p.gains
             .as_ref()
             .map_or("-".into(), |g| format!("{:.3e}", g.p_min_eigenvalue)),
-        seconds
+        seconds,
+        p.nlp_seconds
+            .map_or(String::new(), |t| format!(" (NLP {t:.2} s)"))
     )
 }
 
@@ -152,9 +154,14 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
     let req = request(&mut a, &rig, &from, &to)?;
     let weights = lq_weights(&mut a, rig.links.len())?;
     a.finish()?;
+    let failed = |e: PlanError| CliError::Failed(anyhow::anyhow!("{rig_path}: {e}"));
     let t0 = Instant::now();
-    let p = make_plan(&text, &rig, &req, &VerifyOptions::default(), &weights)
-        .map_err(|e| CliError::Failed(anyhow::anyhow!("{rig_path}: {e}")))?;
+    let model = CartPendulum::new(&rig).map_err(|e| failed(e.into()))?;
+    let sol = plan(&model, &req).map_err(failed)?;
+    let nlp = t0.elapsed().as_secs_f64();
+    let mut p =
+        finish_plan(&text, &rig, &req, &VerifyOptions::default(), &weights, sol).map_err(failed)?;
+    p.nlp_seconds = Some(nlp);
     let secs = t0.elapsed().as_secs_f64();
     println!("{} -> {} on {}: {}", from, to, rig.name, summary(&p, secs));
     println!("optimum: {}", p.chosen);

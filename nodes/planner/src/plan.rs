@@ -6,7 +6,7 @@ use pendulum_msgs::{Header, Plan as PlanMsg};
 use serde::{Deserialize, Serialize};
 
 use crate::collocation::Scheme;
-use crate::planner::{plan, MeshRound, PlanError, PlanRequest, StartReport};
+use crate::planner::{plan, MeshRound, PlanError, PlanRequest, Solution, StartReport};
 use crate::sqp::SqpStatus;
 use crate::tvlqr::{tvlqr, Gains, LqWeights};
 use crate::verify::{
@@ -47,6 +47,11 @@ pub struct PlanFile {
     /// All LDLᵀ solves of the active-set QP method.
     #[serde(default)]
     pub active_set_solves: u64,
+    /// Wall time of the NLP solves (multi-start, homotopy, refinement) [s], without the
+    /// re-simulation and gain computations, as measured by `pendulum plan` (none from the
+    /// library, which has no clock, and from the planner node).
+    #[serde(default)]
+    pub nlp_seconds: Option<f64>,
     /// ‖c‖∞ of the defects at the end.
     pub primal_residual: f64,
     /// Relative dual residual at the end.
@@ -136,6 +141,21 @@ pub fn make_plan(
 ) -> Result<PlanFile, PlanError> {
     let model = CartPendulum::new(rig)?;
     let sol = plan(&model, req)?;
+    finish_plan(rig_text, rig, req, vopts, weights, sol)
+}
+
+/// The plan file of a solved request (the second half of [`make_plan`]): re-simulation
+/// checks, time-varying LQ gains along it, closed-loop check. `nlp_seconds` is left
+/// empty for the caller that timed [`plan`].
+pub fn finish_plan(
+    rig_text: &str,
+    rig: &Rig,
+    req: &PlanRequest,
+    vopts: &VerifyOptions,
+    weights: &LqWeights,
+    sol: Solution,
+) -> Result<PlanFile, PlanError> {
+    let model = CartPendulum::new(rig)?;
     let to = Equilibrium::parse_for(&req.to, model.n_links())?;
     let converged = sol.status.converged();
     let verification = if converged {
@@ -211,6 +231,7 @@ pub fn make_plan(
         weights: weights.clone(),
         gains,
         gains_error,
+        nlp_seconds: None,
     })
 }
 
