@@ -455,6 +455,8 @@ struct PStructure {
     /// LDLᵀ of the KKT matrix, kept across iterations: the pattern never changes, so
     /// later factorisations only refactor the values (no ordering, no symbolic step).
     kkt_fact: Option<QDLDLFactorisation<f64>>,
+    /// 0..nnz, the positions of all KKT values (for `update_values`).
+    kkt_idx: Vec<usize>,
     m: usize,
 }
 
@@ -515,6 +517,7 @@ impl PStructure {
         Self {
             kkt: Assembly::new(nf + m, nf + m, &ktrip),
             kkt_fact: None,
+            kkt_idx: Vec::new(),
             m,
             asm: Assembly::new(nf, nf, &trip),
             hess_idx,
@@ -658,9 +661,11 @@ impl PStructure {
                 .ok()
                 .and_then(|st| QDLDLFactorisation::new(&k, Some(st)).ok());
         }
+        if self.kkt_idx.len() != nz.len() {
+            self.kkt_idx = (0..nz.len()).collect();
+        }
         let f = self.kkt_fact.as_mut()?;
-        let idx: Vec<usize> = (0..nz.len()).collect();
-        f.update_values(&idx, nz);
+        f.update_values(&self.kkt_idx, nz);
         let ok = f.refactor().is_ok();
         (ok && f.D.iter().all(|d| d.is_finite() && *d != 0.0)).then_some(f)
     }
@@ -685,6 +690,11 @@ impl PStructure {
         let m = self.m;
         let gscale = 1.0 + d.grad_free.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let cscale = 1.0 + inf_norm(d.c);
+        let jv: Vec<f64> = self
+            .jentries
+            .iter()
+            .map(|e| e.2.iter().map(|&k| d.jac[k]).sum())
+            .collect();
         // The working set before the last additions (with the last releases) and the
         // additions (variable, side, violation), most violated first.
         let mut prev_side = side.to_vec();
@@ -722,13 +732,12 @@ impl PStructure {
                     (true, true) => vals.push(0.0),
                 }
             }
-            for e in &self.jentries {
-                let jv: f64 = e.2.iter().map(|&k| d.jac[k]).sum();
+            for (e, &j) in self.jentries.iter().zip(&jv) {
                 if side[e.1] != 0 {
                     vals.push(0.0);
-                    rhs[nf + e.0] -= jv * t[e.1];
+                    rhs[nf + e.0] -= j * t[e.1];
                 } else {
-                    vals.push(jv);
+                    vals.push(j);
                 }
             }
             vals.extend((0..nf).map(|i| if side[i] != 0 { 1.0 } else { d.delta }));
@@ -794,10 +803,9 @@ impl PStructure {
                 }
             }
             let mut lin = d.c.to_vec();
-            for e in &self.jentries {
-                let jv: f64 = e.2.iter().map(|&k| d.jac[k]).sum();
-                st[e.1] += jv * lambda[e.0];
-                lin[e.0] += jv * p[e.1];
+            for (e, &j) in self.jentries.iter().zip(&jv) {
+                st[e.1] += j * lambda[e.0];
+                lin[e.0] += j * p[e.1];
             }
             let free_res = (0..nf)
                 .filter(|&i| side[i] == 0)
