@@ -55,11 +55,11 @@
 //! the step is the QP's strict local solution. If it does not settle in 30 passes, the
 //! inertia is wrong, or the working set stays inconsistent (the QP may be infeasible),
 //! clarabel solves the QP as described above (the elastic QP only in clarabel). After a
-//! full step at ‖c‖∞ < 1e-4 the Hessian keeps the QP multipliers (the least-squares ones,
+//! full step at ‖c‖∞ < 1e-2 the Hessian keeps the QP multipliers (the least-squares ones,
 //! inconsistent with the step, made the last phase creep). Measured (triple swing-up,
 //! R = 0, 100 intervals, homotopy from R = 1e-3, the 2.0 s guess; same optimum T =
-//! 1.4208 s): 66 SQP iterations, 232 clarabel interior-point iterations and 309
-//! active-set solves in 1.75 s, against 374 SQP and 12 067 interior-point iterations in
+//! 1.4208 s): 55 SQP iterations, 237 clarabel interior-point iterations and 341
+//! active-set solves in 1.72 s, against 374 SQP and 12 067 interior-point iterations in
 //! 52 s with clarabel alone.
 //!
 //! Never panics on bad data: non-finite values, QP failures and an exhausted line search
@@ -91,11 +91,15 @@ const DELTA_MIN: f64 = 1e-20;
 /// Largest growth of the augmented-Lagrangian ρ over [`SqpOptions::augmented_rho`].
 const RHO_GROWTH: f64 = 1e2;
 /// Gap and feasibility tolerance of clarabel on the elastic QP (1e-8 on the others).
-/// Measured (triple swing-up, R = 0, 100 intervals, four guesses 1.5–3 s): 40 s in all
-/// and the best T 1.2541 s, against 56 s and 1.4208 s at 1e-8.
+/// Measured (triple swing-up, R = 0, 100 intervals, four guesses 1.5–3 s, multipliers
+/// kept below ‖c‖∞ = 1e-4): 40 s in all and the best T 1.2541 s, against 56 s and
+/// 1.4208 s at 1e-8.
 const ELASTIC_QP_TOL: f64 = 1e-6;
 /// ‖c‖∞ below which, after a full step, the QP multipliers are kept for the Hessian.
-const NEWTON_PRIMAL: f64 = 1e-4;
+/// Measured (the four-guess benchmark above): 26 s in all at 1e-2, 27 s at 1e-1, 38 s
+/// at 1e-4, 70 s when always kept (best T 1.2541 s at all but the last); the 56
+/// transitions at R = 0.1 are the same at 1e-2 and 1e-4.
+const NEWTON_PRIMAL: f64 = 1e-2;
 /// Largest δ before the exact Hessian is given up for the iteration.
 const DELTA_MAX: f64 = 1e10;
 
@@ -1345,8 +1349,9 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
         // Once the last step was a full one at a nearly feasible point, the multipliers
         // the step carried (the QP's) are kept instead: Newton's method on the KKT
         // conditions needs them for its fast local convergence. Measured (triple, R = 0,
-        // 100 intervals, 2.0 s guess): 74 SQP iterations in all instead of 293, where the
-        // least-squares estimate, inconsistent with the step, made the last phase creep.
+        // 100 intervals, 2.0 s guess, threshold 1e-4): 74 SQP iterations in all instead of
+        // 293, where the least-squares estimate, inconsistent with the step, made the last
+        // phase creep.
         let keep_qp_multipliers = last_full_step && inf_norm(&c) < NEWTON_PRIMAL;
         if have_exact && it > 0 && !keep_qp_multipliers {
             let mut rhs: Vec<f64> = free.iter().map(|&i| -grad[i]).collect();
