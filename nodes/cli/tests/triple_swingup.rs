@@ -6,7 +6,7 @@
 //! Checks: the plan converges and is usable; on the exact plant every run succeeds (every
 //! link within 2° of upright for 10 s after T, the cart inside the rail); with ±5 %
 //! parameter error on every mass, length, centre of mass and inertia, ±1° start error and
-//! 1 count of encoder noise, at least 18 of 20 seeded runs succeed (measured: 192/200 with
+//! 1 count of encoder noise, at least 18 of 20 seeded runs succeed (measured: 193/200 with
 //! seed 1 over 200 runs); feedforward only on the same perturbed plants fails in most runs
 //! (it follows the plan for a while, then departs).
 
