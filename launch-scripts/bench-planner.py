@@ -10,7 +10,9 @@ start from the same smooth guesses (cosine blend, T = each of --guesses, default
 keep the lowest cost: the planner as one multi-start run (with its homotopy in R from
 --homotopy-r, default R itself, i.e. none), IPOPT cold from each guess.
 Prints both solve times (the planner's NLP time from its plan file, `nlp_seconds`) and T side
-by side and the ratio. Then IPOPT once more, started
+by side and the ratio. With several guesses, then start by start: the planner from each guess
+alone against IPOPT from it, and the time ratio over the starts where both reached the same T
+(|dT| < 1e-4 s), the comparison at the same answer. Then IPOPT once more, started
 from the planner's solution: if it stays there (same T, few iterations), the planner's
 optimum is a KKT point of IPOPT's own transcription and model too (an independent check of
 T, whichever solver found the better optimum).
@@ -117,16 +119,19 @@ def main():
     r0 = a.R if a.homotopy_r is None else a.homotopy_r
     rig = yaml.safe_load(Path(a.rig).read_text()); n = len(rig["links"])
     frm = "-".join(["down"] * n); to = "-".join(["up"] * n)
-    with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "plan.json"
-        t = time.perf_counter()
-        subprocess.run([a.pendulum, "plan", "--rig", a.rig, "--from", frm, "--to", to,
-                        "--R", str(a.R), "--intervals", str(a.intervals), "--coarse",
-                        str(a.intervals), "--homotopy-r", str(max(r0, 1e-12)), "--guesses", a.guesses,
-                        "--max-rate", str(a.max_rate), "--out", str(out)],
-                       check=False, stdout=subprocess.DEVNULL)
-        rust_wall = time.perf_counter() - t
-        p = json.loads(out.read_text())
+    def planner(guess_list):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "plan.json"
+            t = time.perf_counter()
+            subprocess.run([a.pendulum, "plan", "--rig", a.rig, "--from", frm, "--to", to,
+                            "--R", str(a.R), "--intervals", str(a.intervals), "--coarse",
+                            str(a.intervals), "--homotopy-r", str(max(r0, 1e-12)), "--guesses",
+                            guess_list, "--max-rate", str(a.max_rate), "--out", str(out)],
+                           check=False, stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - t
+            return json.loads(out.read_text()), wall
+
+    p, rust_wall = planner(a.guesses)
     # the NLP solves alone (as IPOPT's time is), without re-simulation and gains
     rust_s = p.get("nlp_seconds") or rust_wall
     runs = [casadi_solve(rig, a.R, a.intervals, g, a.max_rate) for g in guesses]
@@ -146,6 +151,27 @@ def main():
     print(f"time ratio planner / IPOPT = {rust_s / c['seconds']:.2f} (NLP solve times; the planner's "
           f"whole run with re-simulation and gains: {rust_wall:.2f} s); |T difference| = "
           f"{abs(p['duration'] - c['T']):.2e} s")
+    if len(guesses) > 1:
+        # Start by start: the planner from one guess (its homotopy included) against IPOPT
+        # from the same guess. Where both reach the same optimum (|dT| < 1e-4 s) the time
+        # ratio compares the solvers on the same answer.
+        print("start by start (planner single start vs IPOPT, same guess):")
+        print(f"{'guess [s]':>9} {'planner T':>10} {'[s]':>7} {'IPOPT T':>10} {'[s]':>7} {'same T':>7} {'ratio':>6}")
+        same = []
+        for g, r in zip(guesses, runs):
+            q, _ = planner(str(g))
+            qs = q.get("nlp_seconds") or float("nan")
+            st = str(q["status"]).lower() == "converged" and r["ok"] and abs(q["duration"] - r["T"]) < 1e-4
+            if st:
+                same.append((qs, r["seconds"]))
+            print(f"{g:>9} {q['duration']:>10.5f} {qs:>7.2f} {r['T']:>10.5f} {r['seconds']:>7.2f} "
+                  f"{'yes' if st else 'no':>7} {qs / r['seconds']:>6.2f}")
+        if same:
+            ps, ips = sum(x for x, _ in same), sum(y for _, y in same)
+            print(f"at the same T ({len(same)} of {len(guesses)} starts): planner {ps:.2f} s, "
+                  f"IPOPT {ips:.2f} s, ratio {ps / ips:.2f}")
+        else:
+            print("at the same T: no start where both reached the same optimum")
     if len(p["states"]) == 2 * a.intervals + 1:
         w = casadi_solve(rig, a.R, a.intervals, p["duration"], a.max_rate, init=p)
         print(f"IPOPT from the planner's solution: {w['status']}, T = {w['T']:.5f} s, "

@@ -687,9 +687,9 @@ impl PStructure {
     ///
     /// Fails (wrong inertia, singular matrix, inaccurate solve — also when the working
     /// set's linearised constraints are inconsistent —, or [`EQP_MAX_SOLVES`] passes
-    /// without settling) with the number of LDLᵀ solves spent; the caller then solves the
-    /// QP with clarabel.
-    fn active_set_qp(&mut self, d: &EqpData, side: &mut [i8]) -> Result<EqpSol, usize> {
+    /// without settling) with the reason and the number of LDLᵀ solves spent; the caller
+    /// then raises δ (wrong inertia) or solves the QP with clarabel.
+    fn active_set_qp(&mut self, d: &EqpData, side: &mut [i8]) -> Result<EqpSol, EqpFail> {
         let nf = self.nf;
         let m = self.m;
         let gscale = 1.0 + d.grad_free.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -712,7 +712,7 @@ impl PStructure {
                 })
                 .collect();
             if t.iter().any(|v| !v.is_finite()) {
-                return Err(solves - 1);
+                return Err(EqpFail::Other(solves - 1));
             }
             let mut vals = Vec::with_capacity(self.hess_idx.len() + self.jentries.len() + nf + m);
             let mut rhs: Vec<f64> = (0..nf)
@@ -748,10 +748,10 @@ impl PStructure {
             vals.extend(std::iter::repeat_n(-EQP_EPS, m));
             let nz = self.kkt.values(&vals);
             let Some(f) = self.kkt_refactor(&nz) else {
-                return Err(solves);
+                return Err(EqpFail::Other(solves));
             };
             if f.D.iter().filter(|v| **v > 0.0).count() != nf {
-                return Err(solves);
+                return Err(EqpFail::Inertia(solves));
             }
             let mut x = rhs.clone();
             f.solve(&mut x);
@@ -776,7 +776,7 @@ impl PStructure {
                     break;
                 }
                 let Some(f) = self.kkt_fact.as_mut() else {
-                    return Err(solves);
+                    return Err(EqpFail::Other(solves));
                 };
                 f.solve(&mut r);
                 for (xi, ri) in x.iter_mut().zip(&r) {
@@ -784,7 +784,7 @@ impl PStructure {
                 }
             }
             if x.iter().any(|v| !v.is_finite()) {
-                return Err(solves);
+                return Err(EqpFail::Other(solves));
             }
             let mut p = x[..nf].to_vec();
             for i in 0..nf {
@@ -827,7 +827,7 @@ impl PStructure {
                 continue;
             }
             if free_res > EQP_TOL * gscale || con_res > EQP_TOL * cscale {
-                return Err(solves);
+                return Err(EqpFail::Other(solves));
             }
             let nu: Vec<f64> = (0..nf)
                 .map(|i| if side[i] != 0 { -st[i] } else { 0.0 })
@@ -871,7 +871,7 @@ impl PStructure {
                 });
             }
         }
-        Err(EQP_MAX_SOLVES)
+        Err(EqpFail::Other(EQP_MAX_SOLVES))
     }
 }
 
@@ -881,8 +881,31 @@ const EQP_TOL: f64 = 1e-8;
 
 /// Largest number of working-set passes of [`PStructure::active_set_qp`].
 const EQP_MAX_SOLVES: usize = 30;
+/// Retries of the active-set solve with 10δ after a working set with the wrong inertia.
+/// Measured (triple, R = 0, 100 intervals, guesses 1.5, 2, 2.5, 3 s one by one): 21.1 s
+/// in all with 2 retries, 24.1 s without (clarabel took those QPs), same four optima.
+const EQP_INERTIA_RETRIES: usize = 2;
 /// −ε of the KKT matrix's constraint block in the active-set solve (refined away).
 const EQP_EPS: f64 = 1e-9;
+
+/// Why [`PStructure::active_set_qp`] gave up, with the LDLᵀ solves it spent.
+#[derive(Debug, Clone, Copy)]
+enum EqpFail {
+    /// A working set's KKT matrix has the wrong inertia: the reduced Hessian of `H + δI`
+    /// on its null space is not positive definite (δ was chosen for the bounds active at
+    /// the current point, and this working set fixes fewer variables).
+    Inertia(usize),
+    /// Not settled, singular, inaccurate, or linearised constraints inconsistent.
+    Other(usize),
+}
+
+impl EqpFail {
+    fn solves(self) -> usize {
+        match self {
+            Self::Inertia(k) | Self::Other(k) => k,
+        }
+    }
+}
 
 /// Inputs of [`PStructure::active_set_qp`]; vectors over the free variables unless said.
 struct EqpData<'a> {
@@ -1444,34 +1467,53 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
             // The QP by the active-set method from the last working set: one LDLᵀ per
             // pass instead of clarabel's interior-point iterations (15–40 on these QPs).
             if ok && pass == 1 {
-                let eqp_in = EqpData {
-                    hpat: &hpat,
-                    hess: &hess_exact,
-                    jac: &jac,
-                    grad_free: &grad_free,
-                    c: &c,
-                    lb: &lb_step,
-                    ub: &ub_step,
-                    pos: &pos,
-                    delta,
-                };
-                let mut trial_side = side.clone();
-                match pstruct.active_set_qp(&eqp_in, &mut trial_side) {
-                    Ok(e) => {
-                        eqp_it += e.solves as u32;
-                        side = trial_side;
-                        sol = Some(eqp_solution(e, &free, &side, n));
-                        exact_used = true;
-                        eqp_used = true;
-                        break;
+                // A working set whose reduced Hessian is indefinite (it fixes fewer
+                // variables than the bounds δ was chosen for) is retried with 10δ, as
+                // IPOPT's inertia correction would, before clarabel's convexified QP.
+                let mut eqp_delta = delta;
+                for attempt in 0..=EQP_INERTIA_RETRIES {
+                    let eqp_in = EqpData {
+                        hpat: &hpat,
+                        hess: &hess_exact,
+                        jac: &jac,
+                        grad_free: &grad_free,
+                        c: &c,
+                        lb: &lb_step,
+                        ub: &ub_step,
+                        pos: &pos,
+                        delta: eqp_delta,
+                    };
+                    let mut trial_side = side.clone();
+                    match pstruct.active_set_qp(&eqp_in, &mut trial_side) {
+                        Ok(e) => {
+                            eqp_it += e.solves as u32;
+                            side = trial_side;
+                            sol = Some(eqp_solution(e, &free, &side, n));
+                            exact_used = true;
+                            eqp_used = true;
+                            if attempt > 0 {
+                                last_delta = eqp_delta;
+                            }
+                            break;
+                        }
+                        Err(EqpFail::Inertia(k)) => {
+                            eqp_it += k as u32;
+                            eqp_delta = (10.0 * eqp_delta).max(DELTA_0);
+                        }
+                        // Not settled, or a working set whose linearised constraints are
+                        // inconsistent (then the QP may be infeasible and need the elastic
+                        // QP): clarabel. Measured: an elastic variant of the active-set
+                        // method (rows relaxed at |λ_r| > ν) cycled on these QPs, and a
+                        // quadratic-penalty restoration step ended one start of the
+                        // R = 0 swing-up as falsely infeasible.
+                        Err(EqpFail::Other(k)) => {
+                            eqp_it += k as u32;
+                            break;
+                        }
                     }
-                    // Not settled, wrong inertia, or a working set whose linearised
-                    // constraints are inconsistent (then the QP may be infeasible and
-                    // need the elastic QP): clarabel. Measured: an elastic variant of
-                    // the active-set method (rows relaxed at |λ_r| > ν) cycled on these
-                    // QPs, and a quadratic-penalty restoration step ended one start of
-                    // the R = 0 swing-up as falsely infeasible.
-                    Err(k) => eqp_it += k as u32,
+                }
+                if sol.is_some() {
+                    break;
                 }
             }
             // ρ of the augmented term: raised until P is positive definite (Finsler),
@@ -1863,7 +1905,7 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                                 Some(eqp_solution(e, &free, &soc_side, n))
                             }
                             Err(k) => {
-                                eqp_total += k as u64;
+                                eqp_total += k.solves() as u64;
                                 None
                             }
                         }
@@ -2206,6 +2248,59 @@ mod tests {
         };
         let mut side = vec![0i8; 2];
         assert!(ps.active_set_qp(&e, &mut side).is_err());
+    }
+
+    #[test]
+    fn active_set_qp_reports_wrong_inertia_and_larger_delta_repairs_it() {
+        // H = diag(1, 1, −1) on p0 + p1 + p2 = 0: the reduced Hessian is indefinite
+        // (w = (1, 1, −2): wᵀHw = −2), so the empty working set has the wrong inertia;
+        // with p2 fixed at a bound it is positive definite ((1, −1, 0): 2); and H + 3I is
+        // positive definite everywhere.
+        let hpat = vec![(0, 0), (1, 1), (2, 2)];
+        let jpat = vec![(0, 0), (0, 1), (0, 2)];
+        let pos = vec![Some(0), Some(1), Some(2)];
+        let mut ps = PStructure::new(3, 1, &pos, &hpat, &jpat);
+        let base = EqpData {
+            hpat: &hpat,
+            hess: &[1.0, 1.0, -1.0],
+            jac: &[1.0, 1.0, 1.0],
+            grad_free: &[0.0, 0.0, -0.1],
+            c: &[0.0],
+            lb: &[-1.0, -1.0, -1.0],
+            ub: &[1.0, 1.0, 1.0],
+            pos: &pos,
+            delta: 0.0,
+        };
+        let mut side = vec![0i8; 3];
+        assert!(matches!(
+            ps.active_set_qp(&base, &mut side),
+            Err(EqpFail::Inertia(1))
+        ));
+        // from p2 at its upper bound: p = (−½, −½, 1), multiplier λ = ½ on the constraint
+        let mut side = vec![0, 0, 1];
+        let sol = ps
+            .active_set_qp(&base, &mut side)
+            .expect("p2 fixed: convex");
+        for (a, b) in sol.p.iter().zip([-0.5, -0.5, 1.0]) {
+            assert!((a - b).abs() < 1e-12, "{:?}", sol.p);
+        }
+        assert!((sol.lambda[0] - 0.5).abs() < 1e-9, "{:?}", sol.lambda);
+        // the bound multiplier ν = −(g + Hp + Jᵀλ)₂ = −(−0.1 − 1 + 0.5) = 0.6 > 0
+        assert!((sol.nu[2] - 0.6).abs() < 1e-9, "{:?}", sol.nu);
+        let e = EqpData { delta: 3.0, ..base };
+        let mut side = vec![0i8; 3];
+        let sol = ps.active_set_qp(&e, &mut side).expect("H + 3I is convex");
+        // (4p0, 4p1, 2p2) + λ(1, 1, 1) = (0, 0, 0.1) and Σp = 0: p0 = p1 = −λ/4,
+        // p2 = (0.1 − λ)/2, so −λ/2 + (0.1 − λ)/2 = 0 and λ = 0.05 (inside the bounds)
+        let lam = 0.05;
+        for (a, b) in sol
+            .p
+            .iter()
+            .zip([-lam / 4.0, -lam / 4.0, (0.1 - lam) / 2.0])
+        {
+            assert!((a - b).abs() < 1e-12, "{:?}", sol.p);
+        }
+        assert_eq!(side, vec![0, 0, 0]);
     }
 
     #[test]
