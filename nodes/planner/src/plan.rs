@@ -14,7 +14,7 @@ use crate::verify::{
 };
 
 /// Version of the plan format and algorithm; part of the cache key.
-pub const PLANNER_VERSION: &str = "pendulum_planner/4";
+pub const PLANNER_VERSION: &str = "pendulum_planner/5";
 
 /// A complete plan. Times \[s\]; states row per point `[y, θ, ẏ, θ̇, ∫y]` (SI);
 /// inputs u = ÿ [m/s^2]; gains K(t) rows (u = u* − K (x − x*)).
