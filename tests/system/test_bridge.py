@@ -27,11 +27,13 @@ DUTY_ADC = 6  # the virtual unit's applied-duty monitor (2048 = zero)
 # on time, and a spurious trip before the kill fails the test: measured 3 ticks: 18 of 19
 # runs of this test alone passed with the lead's jobs running, 1 of 2 in `-k bridge` runs;
 # 5 ticks: 14 of 15 alone, 2 of 2 in `-k bridge` runs (the bridge logged e.g. "4342 us without
-# a command sent" right before a spurious trip). Run the 3-tick check with
-# PENDULUM_WATCHDOG_TICKS=3. The set-point hold is the shipped 100 ms: with 10 ms a DDS stall
+# a command sent" right before a spurious trip), and a spurious trip in a full `.ci/run` on a
+# clean clone (2026-12-15: "11965 us without a command sent to the unit"). The test therefore
+# runs at the shipped 20 ticks (20 ms at 1 kHz, config/bldc-drive.yaml); the tight checks with
+# PENDULUM_WATCHDOG_TICKS=3 or 5. The set-point hold is the shipped 100 ms: with 10 ms a DDS stall
 # of the controller's commands (10-20 ms seen under load) made the bridge go silent on purpose
 # and trip the watchdog before the kill.
-WATCHDOG_TICKS = int(os.environ.get("PENDULUM_WATCHDOG_TICKS", "5"))
+WATCHDOG_TICKS = int(os.environ.get("PENDULUM_WATCHDOG_TICKS", "20"))
 SETPOINT_TIMEOUT_MS = float(os.environ.get("PENDULUM_SETPOINT_TIMEOUT_MS", "100"))
 
 
