@@ -1603,6 +1603,14 @@ pub fn solve(nlp: &dyn Nlp, z0: &[f64], lambda0: Option<&[f64]>, opts: &SqpOptio
                     },
                     None => data,
                 };
+                // Measured and dropped: a primal-dual interior-point solve of this QP on
+                // the active-set method's KKT matrix (ρ‖v − w‖² in place of ρJᵀJ; 3–4
+                // times cheaper per QP, same p and λ as clarabel on random QPs). On the
+                // triple's restoration QPs (objective ~1e6, so clarabel's 1e-6 gap leaves
+                // p off by ~20 along weakly curved directions) its exact solutions took
+                // other steps: the 1.5 s start of the R = 0 swing-up 8.9 s instead of
+                // 12.8 s, the 2.5 s start 9.0 s instead of 3.9 s, the 3.0 s start ended
+                // falsely infeasible.
                 match solve_qp(&de, Some(elastic_nu), opts) {
                     QpOutcome::Solved(s) => {
                         qp_it += s.iterations;

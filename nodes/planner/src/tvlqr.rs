@@ -74,9 +74,11 @@ impl LqWeights {
 
     /// 200 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1. SPEC §3: with R = 1 a
     /// +5 % error on m3 diverged after a fast swing-up, with R = 0.1 it passed. Measured
-    /// (`pendulum sweep`, triple swing-up with |θ̇| ≤ 20 rad/s, 100 intervals, 200 runs
-    /// at ±5 % parameter error, ±1° start, 1 count noise): Q = 100 → 92.5 % success,
-    /// 200 → 97 %, 300 → 95 %, 1000 → 30.5 %; rate weights 10 → 36 % (of 100).
+    /// (`pendulum sweep` with its defaults: 200 runs at ±5 % parameter error, ±1° start,
+    /// 1 count noise; on the swing-up plan of swingup-sim: R = 0.1, 100 intervals,
+    /// |y| ≤ 0.4 m, |θ̇| ≤ 20 rad/s, T = 3.7171 s; planner version 5): Q = 100 on y and the
+    /// angles → 95.0 % success, 200 → 96.5 %, 300 → 97.0 %, 1000 → 84.5 %; rate weights
+    /// 10 (Q = 200) → 57.0 %. 200 stays the default: 300 is one run more of 200.
     pub fn default_for(n_links: usize) -> Self {
         let mut q = vec![200.0; n_links + 1];
         q.extend(vec![1.0; n_links + 1]);
