@@ -31,6 +31,22 @@ pub const USAGE: &str = "\
 /// Default `--max-rate` [rad/s]: see [`pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE`].
 const DEFAULT_MAX_RATE: f64 = pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE;
 
+/// A comma-separated list of duration guesses [s] (`--NAME T1,T2,..`), each finite and > 0.
+pub(crate) fn duration_list(name: &str, text: &str, usage: &str) -> Result<Vec<f64>, CliError> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| CliError::usage(format!("--{name} {text:?}: {e}"), usage))?;
+    if v.is_empty() || v.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+        return Err(CliError::usage(
+            format!("--{name} {text:?}: durations must be finite and > 0"),
+            usage,
+        ));
+    }
+    Ok(v)
+}
+
 /// Reads the planner options (see [`USAGE`]) into a request.
 pub(crate) fn request(
     a: &mut Args,
@@ -46,11 +62,7 @@ pub(crate) fn request(
         req.scheme = s.parse().map_err(|e: String| CliError::usage(e, USAGE))?;
     }
     if let Some(g) = a.opt("guesses") {
-        req.duration_guesses = g
-            .split(',')
-            .map(|v| v.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|e| CliError::usage(format!("--guesses {g:?}: {e}"), USAGE))?;
+        req.duration_guesses = duration_list("guesses", &g, USAGE)?;
     }
     req.random_starts = a.get("starts", req.random_starts)?;
     req.seed = a.get("seed", req.seed)?;

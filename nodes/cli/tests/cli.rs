@@ -327,3 +327,61 @@ fn info_plot_recover_and_usage() {
     }
     cleanup(&dir);
 }
+
+/// `pendulum transitions` on the single pendulum with |u| ≤ 3 m/s²: both transitions end
+/// locally infeasible (the bound named) from the default 2.5 s guess, and converge when
+/// planned again from 4 and 6 s. Measured: 8.7 s and 15.6 s (30 intervals).
+#[test]
+fn transitions_retry_failed_ones_from_other_guesses() {
+    let dir = tmp_dir("transitions");
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/rigs/single.yaml");
+    let rig = rig.to_str().unwrap();
+    let base = [
+        "transitions",
+        "--rig",
+        rig,
+        "--intervals",
+        "30",
+        "--umax",
+        "3",
+    ];
+    let rows = |retry: &str, name: &str| -> (Vec<serde_json::Value>, String) {
+        let json = dir.join(name);
+        let mut args = base.to_vec();
+        args.extend(["--retry-guesses", retry, "--json", json.to_str().unwrap()]);
+        let (code, out, err) = pendulum(&args);
+        assert_eq!(code, 0, "{out}\n{err}");
+        let text = std::fs::read_to_string(&json).unwrap();
+        (serde_json::from_str(&text).unwrap(), out)
+    };
+    let (first, out) = rows("none", "none.json");
+    assert_eq!(first.len(), 2, "{out}");
+    for r in &first {
+        assert_eq!(r["converged"], false, "{out}");
+        assert_eq!(r["retried"], false, "{out}");
+        let status = r["status"].as_str().unwrap();
+        assert!(
+            status.contains("infeasible") && status.contains("|u|"),
+            "{status}"
+        );
+    }
+    assert!(out.contains("0/2 converged (no retry)"), "{out}");
+    let (second, out) = rows("4,6", "retry.json");
+    for r in &second {
+        assert_eq!(r["converged"], true, "{out}");
+        assert_eq!(r["retried"], true, "{out}");
+        assert!(r["max_abs_input"].as_f64().unwrap() <= 3.0 + 1e-6, "{out}");
+    }
+    assert!(out.contains("converged+retry"), "{out}");
+    assert!(
+        out.contains("2/2 converged (2 on the retry from [4.0, 6.0] s)"),
+        "{out}"
+    );
+    // a bad retry list is a usage error, not a run
+    let mut args = base.to_vec();
+    args.extend(["--retry-guesses", "4,-1"]);
+    let (code, _, err) = pendulum(&args);
+    assert_ne!(code, 0);
+    assert!(err.contains("--retry-guesses"), "{err}");
+    cleanup(&dir);
+}
