@@ -265,3 +265,64 @@ fn closed_loop_check_verifies_plans_from_an_unstable_start() {
     println!("spoiled u*: closed-loop max {:.2e}", spoiled.max_error);
     assert!(spoiled.max_error > 10.0 * cl.max_error && !spoiled.accurate);
 }
+
+/// Every interval above the tolerance is cut into ⌈(e/tol)^(1/4)⌉ parts (2 to 8), the
+/// others are kept; the fractions still sum to 1.
+#[test]
+fn refine_mesh_cuts_only_the_inaccurate_intervals() {
+    use pendulum_planner::planner::refine_mesh;
+    let fr = refine_mesh(&[0.25; 4], &[1e-5, 1e-2, 1e-4, f64::INFINITY], 1e-4);
+    // 1e-2/1e-4 = 100: 100^(1/4) = 3.16 → 4 parts; at the tolerance: kept; ∞: 8 parts
+    let mut want = vec![0.25];
+    want.extend([0.0625; 4]);
+    want.push(0.25);
+    want.extend([0.03125; 8]);
+    assert_eq!(fr, want);
+    assert!((fr.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+    // barely above: 2 parts, never 1
+    assert_eq!(refine_mesh(&[1.0], &[1.0001e-4], 1e-4), vec![0.5, 0.5]);
+}
+
+/// Mesh refinement on the single swing-up reaches its tolerance, each round on more
+/// intervals, and the refined plan is closer to the adaptive integrator's re-simulation
+/// than the plan on the first mesh (an independent check of the local error estimate).
+#[test]
+fn mesh_refinement_reaches_its_tolerance_and_improves_the_resimulation() {
+    let (rig, mut req) = single();
+    let verify = VerifyOptions {
+        window: 0.5,
+        tolerance: 1e-2,
+    };
+    let weights = LqWeights::default_for(1);
+    let coarse = make_plan(builtin::SINGLE, &rig, &req, &verify, &weights).unwrap();
+    req.mesh_tolerance = 1e-5;
+    req.max_refinements = 10;
+    let model = CartPendulum::new(&rig).unwrap();
+    let sol = plan(&model, &req).unwrap();
+    assert!(sol.status.converged(), "{:?}", sol.status);
+    let rounds: Vec<(usize, Option<f64>)> = sol
+        .mesh
+        .iter()
+        .map(|m| (m.intervals, m.max_local_error))
+        .collect();
+    println!("single R=0.1 from 30 intervals, tolerance 1e-5: {rounds:?}");
+    assert!(rounds.len() >= 2, "{rounds:?}");
+    assert!(rounds[0].1.unwrap() > 1e-5, "{rounds:?}");
+    assert!(rounds.windows(2).all(|w| w[1].0 > w[0].0), "{rounds:?}");
+    let last = rounds.last().unwrap();
+    assert!(last.1.unwrap() <= 1e-5, "{rounds:?}");
+    assert_eq!(sol.max_local_error, last.1);
+    let fine = make_plan(builtin::SINGLE, &rig, &req, &verify, &weights).unwrap();
+    assert!(fine.status.converged());
+    assert_eq!(
+        fine.times.len(),
+        2 * last.0 + 1,
+        "Hermite–Simpson points of the last mesh"
+    );
+    let (ec, ef) = (
+        coarse.verification.as_ref().unwrap().max_error_in_window,
+        fine.verification.as_ref().unwrap().max_error_in_window,
+    );
+    println!("re-simulation error in the first 0.5 s: {ec:.2e} on 30 intervals, {ef:.2e} refined");
+    assert!(ef < 0.5 * ec, "refined {ef:.2e} vs {ec:.2e}");
+}
