@@ -52,15 +52,17 @@
 //! factorisation, refined against the unregularised matrix). A pass whose added bounds make
 //! the linearised constraints inconsistent is redone with the more violated half of them.
 //! It ends when the working set repeats, the KKT matrix then having inertia (nf, m), i.e.
-//! the step is the QP's strict local solution. If it does not settle in 30 passes, the
-//! inertia is wrong, or the working set stays inconsistent (the QP may be infeasible),
-//! clarabel solves the QP as described above (the elastic QP only in clarabel). After a
+//! the step is the QP's strict local solution. A working set with the wrong inertia (its
+//! reduced Hessian indefinite) is solved again with 10δ, at most twice. If it does not
+//! settle in 30 passes, the inertia stays wrong, or the working set stays inconsistent (the
+//! QP may be infeasible), clarabel solves the QP as described above (the elastic QP only in
+//! clarabel). After a
 //! full step at ‖c‖∞ < 1e-2 the Hessian keeps the QP multipliers (the least-squares ones,
 //! inconsistent with the step, made the last phase creep). Measured (triple swing-up,
 //! R = 0, 100 intervals, homotopy from R = 1e-3, the 2.0 s guess; same optimum T =
 //! 1.4208 s): 55 SQP iterations, 237 clarabel interior-point iterations and 341
 //! active-set solves in 1.72 s, against 374 SQP and 12 067 interior-point iterations in
-//! 52 s with clarabel alone.
+//! 52 s with clarabel alone; with the inertia retries 51 SQP iterations in 1.04 s.
 //!
 //! Never panics on bad data: non-finite values, QP failures and an exhausted line search
 //! are reported as [`SqpStatus`].
