@@ -4,7 +4,8 @@
 //! The `.msg` files in `msgs/msg/` are the source of truth; the structs here follow them field
 //! for field (checked by `tests/msg_files.rs`, which parses every `.msg` file and compares it with
 //! the fields the struct serialises). Standard types (`builtin_interfaces/Time`,
-//! `std_msgs/Header`, `sensor_msgs/JointState`, `rosgraph_msgs/Clock`, `diagnostic_msgs/*`) carry
+//! `std_msgs/Header`, `sensor_msgs/JointState`, `rosgraph_msgs/Clock`, `diagnostic_msgs/*`,
+//! `geometry_msgs/{Vector3, Quaternion, Transform, TransformStamped}`, `tf2_msgs/TFMessage`) carry
 //! their ROS definitions as text constants, which are checked the same way.
 //!
 //! Serialisation is serde; on the wire (DDS) and in MCAP files a message is CDR (XCDR1),
@@ -22,7 +23,8 @@ pub mod io;
 pub mod rotary_io;
 pub mod std_types;
 pub use std_types::{
-    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, StringMsg, Time,
+    Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, Quaternion, StringMsg,
+    TfMessage, Time, Transform, TransformStamped, Vector3,
 };
 
 /// A ROS 2 message definition: its package, name, `.msg` text and direct dependencies.
@@ -353,7 +355,7 @@ impl RosMessage for ControllerStatus {
 }
 
 /// Every message type of this crate's package and the standard ones the nodes use.
-pub fn all_defs() -> [&'static MsgDef; 12] {
+pub fn all_defs() -> [&'static MsgDef; 17] {
     [
         &RCP_SAMPLE_DEF,
         &RCP_COMMAND_DEF,
@@ -367,5 +369,10 @@ pub fn all_defs() -> [&'static MsgDef; 12] {
         &std_types::DIAGNOSTIC_ARRAY_DEF,
         &std_types::DIAGNOSTIC_STATUS_DEF,
         &std_types::KEY_VALUE_DEF,
+        &std_types::VECTOR3_DEF,
+        &std_types::QUATERNION_DEF,
+        &std_types::TRANSFORM_DEF,
+        &std_types::TRANSFORM_STAMPED_DEF,
+        &std_types::TF_MESSAGE_DEF,
     ]
 }

@@ -105,15 +105,6 @@ impl Time {
     pub fn as_secs_f64(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
     }
-
-    /// Wall-clock time now (`std::time::SystemTime`), for binaries; libraries take time as an
-    /// argument.
-    pub fn now_wall() -> Self {
-        let d = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap_or_default();
-        Self::from_nanos(d.as_nanos() as i64)
-    }
 }
 
 impl RosMessage for Time {
@@ -240,4 +231,128 @@ pub struct StringMsg {
 
 impl RosMessage for StringMsg {
     const DEF: &'static MsgDef = &STRING_DEF;
+}
+
+/// `geometry_msgs/msg/Vector3`.
+pub static VECTOR3_DEF: MsgDef = MsgDef {
+    package: "geometry_msgs",
+    name: "Vector3",
+    text: "float64 x\nfloat64 y\nfloat64 z\n",
+    deps: &[],
+};
+
+/// `geometry_msgs/msg/Quaternion` (the default is the identity, as in ROS).
+pub static QUATERNION_DEF: MsgDef = MsgDef {
+    package: "geometry_msgs",
+    name: "Quaternion",
+    text: "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    deps: &[],
+};
+
+/// `geometry_msgs/msg/Transform`.
+pub static TRANSFORM_DEF: MsgDef = MsgDef {
+    package: "geometry_msgs",
+    name: "Transform",
+    text: "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
+    deps: &[&VECTOR3_DEF, &QUATERNION_DEF],
+};
+
+/// `geometry_msgs/msg/TransformStamped`.
+pub static TRANSFORM_STAMPED_DEF: MsgDef = MsgDef {
+    package: "geometry_msgs",
+    name: "TransformStamped",
+    text: "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n",
+    deps: &[&HEADER_DEF, &TRANSFORM_DEF],
+};
+
+/// `tf2_msgs/msg/TFMessage`.
+pub static TF_MESSAGE_DEF: MsgDef = MsgDef {
+    package: "tf2_msgs",
+    name: "TFMessage",
+    text: "geometry_msgs/TransformStamped[] transforms\n",
+    deps: &[&TRANSFORM_STAMPED_DEF],
+};
+
+/// `geometry_msgs/msg/Vector3` [m] (a translation here).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+impl RosMessage for Vector3 {
+    const DEF: &'static MsgDef = &VECTOR3_DEF;
+}
+
+/// `geometry_msgs/msg/Quaternion`: a rotation, `w` the scalar part (unit norm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w (scalar part).
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    /// The identity rotation, as the `.msg` default.
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+impl RosMessage for Quaternion {
+    const DEF: &'static MsgDef = &QUATERNION_DEF;
+}
+
+/// `geometry_msgs/msg/Transform`: the child frame's pose in the parent frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Child origin in the parent frame [m].
+    pub translation: Vector3,
+    /// Child orientation in the parent frame.
+    pub rotation: Quaternion,
+}
+
+impl RosMessage for Transform {
+    const DEF: &'static MsgDef = &TRANSFORM_DEF;
+}
+
+/// `geometry_msgs/msg/TransformStamped`: one edge of a TF tree.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Stamp; `frame_id`: the parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// The child's pose in the parent frame.
+    pub transform: Transform,
+}
+
+impl RosMessage for TransformStamped {
+    const DEF: &'static MsgDef = &TRANSFORM_STAMPED_DEF;
+}
+
+/// `tf2_msgs/msg/TFMessage` (named `TfMessage` in Rust), published on `/tf`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "TFMessage")]
+pub struct TfMessage {
+    /// The transforms, each parent → child.
+    pub transforms: Vec<TransformStamped>,
+}
+
+impl RosMessage for TfMessage {
+    const DEF: &'static MsgDef = &TF_MESSAGE_DEF;
 }

@@ -392,6 +392,7 @@ fn every_struct_matches_its_msg_definition() {
     check(&samples::diagnostic_array());
     check(&samples::time());
     check(&samples::header());
+    check(&samples::tf_message());
 }
 
 #[test]

@@ -24,23 +24,13 @@ def run_balance(tmp_path, run_id, **env):
 
 
 def test_balance_sim_stays_up_and_records_everything(tmp_path):
-    # In real time on these 2-core VMs about one run in six sees a scheduling stall of ~10 ms
-    # that pushes |theta1| just past 1 deg after 5 s (measured 1.00 and 1.10 deg, against
-    # 0.36-0.68 deg otherwise); such a run is repeated once, and both attempts are reported.
-    attempts = []
-    for attempt in range(2):
-        run_id = f"balance{attempt}"
-        r, bag = run_balance(tmp_path, run_id)
-        out = r.stdout + r.stderr
-        summary = json.loads((tmp_path / f"{run_id}.summary.json").read_text())
-        attempts.append((r.returncode, summary.get("max_abs_theta_deg_after_settle")))
-        print(f"attempt {attempt}: exit {r.returncode}, "
-              f"max |theta| after 5 s {summary.get('max_abs_theta_deg_after_settle')}")
-        stalled = (r.returncode != 0 and "balance check FAILED" in out
-                   and all(v == 0 for v in summary["sequence_gaps"].values()))
-        if not stalled:
-            break
-    assert r.returncode == 0, (attempts, out)
+    # Lockstep through DDS: every node a process, the simulator ticking on each answer, so
+    # the run (and the 1 deg criterion) does not depend on the scheduler.
+    run_id = "balance"
+    r, bag = run_balance(tmp_path, run_id, LOCKSTEP=1)
+    out = r.stdout + r.stderr
+    summary = json.loads((tmp_path / f"{run_id}.summary.json").read_text())
+    assert r.returncode == 0, out
     assert (tmp_path / f"{run_id}.png").stat().st_size > 10_000
 
     # The acceptance figures, from the run's own summary.

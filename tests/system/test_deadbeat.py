@@ -42,12 +42,27 @@ def test_deadbeat_sim_swings_up_catches_steps_and_rejects_a_tap(tmp_path):
 
     from mcap_ros2.reader import read_ros2_messages
 
-    counts = {}
+    counts, last = {}, {}
     for m in read_ros2_messages(str(tmp_path / "db-deadbeat.mcap")):
         t = m.channel.topic
         counts[t] = counts.get(t, 0) + 1
+        last[t] = m.ros_msg
         assert m.schema.name == TOPICS.get(t, m.schema.name)
         if t == "/rotary_pendulum/joint_states" and counts[t] == 1:
             assert list(m.ros_msg.name) == ["arm", "pendulum"]
     for t in TOPICS:
         assert counts.get(t, 0) >= 12_000, (t, counts)
+    # pendulum-tf ran: the rotary URDF (latched) and both TF trees are in the bag, and the
+    # rotary layout (foxglove/rotary.json) reads only what the bag has.
+    from test_tf import layout_paths, resolve
+
+    assert counts.get("/rotary_pendulum/robot_description") == 1, counts
+    assert '<joint name="pendulum" type="continuous">' in last["/rotary_pendulum/robot_description"].data
+    assert counts.get("/tf", 0) > 1000, counts
+    layout = json.loads((harness.ROOT / "foxglove" / "rotary.json").read_text())
+    paths, urdf_topics = layout_paths(layout)
+    assert urdf_topics == {"/rotary_pendulum/robot_description"}
+    for p in paths:
+        topic = max((t for t in last if p.startswith(t + ".")), key=len, default=None)
+        assert topic is not None, f"{p}: no such topic in the bag ({sorted(last)})"
+        resolve(last[topic], p[len(topic):])

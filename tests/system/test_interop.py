@@ -35,9 +35,12 @@ def test_python_peer_reads_states_and_drives_the_simulator(tmp_path):
 
     est = harness.Proc("estimator", ["pendulum-estimator", "--rig", harness.RIG], domain, tmp_path)
     # Hanging at rest (stable), 3 s; waits for two sample subscribers (estimator, us) and a
-    # command publisher (us).
+    # command publisher (us). The unit's watchdog is off: this Python loop may stall for more
+    # than its 100 ticks on a loaded machine, and the check below is of y = u t^2 / 2 (the
+    # watchdog has its own tests: nodes/simulator/tests/tick.rs, test_kill_matrix.py).
     sim = harness.Proc("sim", ["pendulum-sim", "--rig", harness.RIG, "--theta", "-180,0,0",
-                               "--duration", "3", "--wait-subscribers", "2"], domain, tmp_path)
+                               "--duration", "3", "--wait-subscribers", "2",
+                               "--watchdog-ticks", "0"], domain, tmp_path)
     got_samples, got_states, got_diags = [], [], []
     u = 0.05  # m/s^2: 0.225 m in 3 s, inside the rail
     seq = 0
@@ -99,7 +102,7 @@ def test_python_peer_reads_states_and_drives_the_simulator(tmp_path):
     assert abs(js.velocity[0] - u * t) < 0.01, (js.velocity[0], u * t)
 
     # /diagnostics from the simulator counts the bad command.
-    sim_diag = [s for d in got_diags for s in d.status if s.name == "pendulum_sim: rcp"]
+    sim_diag = [s for d in got_diags for s in d.status if s.name == "/cart_pendulum/sim"]
     assert sim_diag, [s.name for d in got_diags for s in d.status]
     values = {kv.key: kv.value for kv in sim_diag[-1].values}
     assert values["bad_commands"] == "1", values

@@ -87,11 +87,15 @@ def test_latched_plan_requests_and_cache(tmp_path):
     finally:
         assert planner.stop() == 0, planner.output()
 
-    # Second start: the start-up plan comes from the cache, identical.
-    again = harness.Proc("planner-again", args, domain, tmp_path, env=env)
+    # Second start: the start-up plan comes from the cache, identical. On a domain of its own:
+    # the request writer above still holds its latched up -> down request, which a planner
+    # started on that domain serves at once, and the plan topic keeps only the last plan.
+    domain2 = harness.new_domain()
+    dp2 = DomainParticipant(domain2)
+    again = harness.Proc("planner-again", args, domain2, tmp_path, env=env)
     try:
         again.wait_for_output("down -> up from cache", timeout=30)
-        plans2 = DataReader(dp, Topic(dp, harness.ros_topic("/cart_pendulum/plan"), Plan, qos=q), qos=q)
+        plans2 = DataReader(dp2, Topic(dp2, harness.ros_topic("/cart_pendulum/plan"), Plan, qos=q), qos=q)
         got = [p for p in wait_plans(plans2, 1) if p.from_equilibrium == "down"]
         assert len(got) == 1, again.output()
         assert (got[0].times, got[0].states, got[0].inputs, got[0].gains) == \

@@ -1,5 +1,5 @@
-"""The swing-up scenario end to end on the triple pendulum (paper 1's experiment), in real
-time: planner node (latched plan, on-disk cache), estimator, 2-DOF controller started by
+"""The swing-up scenario end to end on the triple pendulum (paper 1's experiment), in lockstep
+through DDS: planner node (latched plan, on-disk cache), estimator, 2-DOF controller started by
 itself, simulator and recorder as separate processes; then the bag's swing-up summary and
 `pendulum compare` against the recorded plan."""
 import json
@@ -13,23 +13,12 @@ def test_triple_pendulum_swings_up_and_the_run_compares_with_its_plan(tmp_path):
     env = dict(os.environ, RUN_ID="swing", BAGS_DIR=str(tmp_path), PENDULUM_BUILT="1",
                ROS_DOMAIN_ID=str(harness.new_domain()), PENDULUM_PLAN_CACHE=str(tmp_path / "cache"),
                BALANCE="5")
-    # In real time the controller goes to safe stop when no joint state came for 20 ms of
-    # sample time; a scheduling stall that long (seen only while other real-time work shared
-    # the 2 cores: loop latency max 19.5 ms) ends the run early. Such a run is repeated once,
-    # and both attempts are reported.
-    attempts = []
-    for attempt in range(2):
-        if attempt:  # keep the first run's files, under another name
-            for p in tmp_path.glob("swing.*"):
-                p.rename(tmp_path / p.name.replace("swing.", "swing-stalled.", 1))
-        r = harness.run_script([harness.ROOT / "launch-scripts" / "swingup-sim"], env=env, timeout=300)
-        out = r.stdout + r.stderr
-        attempts.append([l for l in out.splitlines() if "swing-up:" in l or "latency" in l])
-        print(f"attempt {attempt + 1}: {attempts[-1]}")
-        stalled = r.returncode != 0 and "no joint state from the estimator" in out
-        if not stalled:
-            break
-    assert r.returncode == 0, (attempts, out)
+    # Lockstep through DDS (every node a process, the simulator ticking on each answer):
+    # the run does not depend on the scheduler.
+    env["LOCKSTEP"] = "1"
+    r = harness.run_script([harness.ROOT / "launch-scripts" / "swingup-sim"], env=env, timeout=300)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
     summary = json.loads((tmp_path / "swing.summary.json").read_text())
     s = summary["swingup"]
     assert s is not None, out

@@ -124,3 +124,25 @@ pub fn string() -> StringMsg {
         data: "start".into(),
     }
 }
+
+pub fn tf_message() -> TfMessage {
+    TfMessage {
+        transforms: vec![TransformStamped {
+            header: header(),
+            child_frame_id: "link1".into(),
+            transform: Transform {
+                translation: Vector3 {
+                    x: 0.1,
+                    y: 0.0,
+                    z: 0.05,
+                },
+                rotation: Quaternion {
+                    x: 0.0,
+                    y: 0.38268343236508984,
+                    z: 0.0,
+                    w: 0.9238795325112867,
+                },
+            },
+        }],
+    }
+}

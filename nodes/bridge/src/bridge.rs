@@ -1,6 +1,7 @@
-//! The bridge's logic, sans-io: unit frames and controller commands in, ROS samples and unit
-//! commands out. Times are passed in (`host_us`: a monotonic host clock \[µs\]; `wall_ns`: ROS
-//! wall time \[ns\]); the binary `pendulum-bridge` owns the clocks, the link and DDS.
+//! The bridge's protocol logic, sans-io: unit frames and controller commands in, ROS samples
+//! and unit commands out. Times are passed in (`host_us`: the host clock \[µs\]; `wall_ns`: ROS
+//! time \[ns\]); [`BridgeNode`](crate::node::BridgeNode) drives it with its node clock and adds
+//! the link state machine, and the binary `pendulum-bridge` owns the link and DDS.
 //!
 //! ## Two modes (config `drive`)
 //!
@@ -21,9 +22,9 @@
 
 use std::collections::VecDeque;
 
-use pendulum_msgs::{
-    DiagnosticArray, DiagnosticStatus, Header, KeyValue, RcpCommand, RcpSample, Time,
-};
+use pendulum_msgs::{DiagnosticStatus, Header, RcpCommand, RcpSample, Time};
+use pendulum_runtime::stats::Histogram;
+use pendulum_runtime::Report;
 
 use crate::config::BridgeConfig;
 use crate::drive::{CartDrive, DriveConfigError};
@@ -97,51 +98,6 @@ pub struct BridgeStats {
     pub last_error: Option<String>,
 }
 
-/// Latency samples with percentiles.
-#[derive(Debug, Clone, Default)]
-pub struct Latencies {
-    v: Vec<u32>,
-}
-
-/// p50 / p99 / max of [`Latencies`] \[µs\].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Percentiles {
-    /// Count.
-    pub count: usize,
-    /// Median.
-    pub p50: u32,
-    /// 99th percentile (nearest rank).
-    pub p99: u32,
-    /// Largest.
-    pub max: u32,
-}
-
-impl Latencies {
-    /// Adds one \[µs\].
-    pub fn record(&mut self, us: u32) {
-        self.v.push(us)
-    }
-    /// All values, in arrival order.
-    pub fn values(&self) -> &[u32] {
-        &self.v
-    }
-    /// Nearest-rank percentiles, `None` if empty.
-    pub fn percentiles(&self) -> Option<Percentiles> {
-        if self.v.is_empty() {
-            return None;
-        }
-        let mut s = self.v.clone();
-        s.sort_unstable();
-        let rank = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
-        Some(Percentiles {
-            count: s.len(),
-            p50: rank(0.5),
-            p99: rank(0.99),
-            max: s[s.len() - 1],
-        })
-    }
-}
-
 #[derive(Debug, Clone, Copy)]
 struct Pending {
     seq: u32,
@@ -190,8 +146,11 @@ pub struct Bridge {
     /// have been answered without their sample.
     last_rx: Option<(u32, u64, u64)>,
     missing_answered: u32,
-    unit_latency: Latencies,
-    controller_latency: Latencies,
+    unit_latency: Histogram,
+    controller_latency: Histogram,
+    /// The same since [`Bridge::clear_window`] (periodic reports).
+    window_unit_latency: Histogram,
+    window_controller_latency: Histogram,
     session_open: bool,
     /// Link options the unit granted in the last handshake.
     options: LinkOptions,
@@ -228,8 +187,10 @@ impl Bridge {
             stats: BridgeStats::default(),
             last_rx: None,
             missing_answered: 0,
-            unit_latency: Latencies::default(),
-            controller_latency: Latencies::default(),
+            unit_latency: Histogram::new(),
+            controller_latency: Histogram::new(),
+            window_unit_latency: Histogram::new(),
+            window_controller_latency: Histogram::new(),
             session_open: false,
             options: LinkOptions::default(),
         })
@@ -241,13 +202,26 @@ impl Bridge {
     }
 
     /// Unit-measured sample → command times \[µs\], one per applied command.
-    pub fn unit_latency(&self) -> &Latencies {
+    pub fn unit_latency(&self) -> &Histogram {
         &self.unit_latency
     }
 
     /// Host-measured sample received → controller command received \[µs\].
-    pub fn controller_latency(&self) -> &Latencies {
+    pub fn controller_latency(&self) -> &Histogram {
         &self.controller_latency
+    }
+
+    /// [`unit_latency`](Self::unit_latency) and
+    /// [`controller_latency`](Self::controller_latency) since the last
+    /// [`clear_window`](Self::clear_window).
+    pub fn window_latencies(&self) -> (&Histogram, &Histogram) {
+        (&self.window_unit_latency, &self.window_controller_latency)
+    }
+
+    /// Starts a new window of [`window_latencies`](Self::window_latencies).
+    pub fn clear_window(&mut self) {
+        self.window_unit_latency.clear();
+        self.window_controller_latency.clear();
     }
 
     /// The unit's sample period \[µs\] (from the last handshake).
@@ -381,7 +355,8 @@ impl Bridge {
         if s.last_command_sequence != self.last_unit_cmd {
             self.last_unit_cmd = s.last_command_sequence;
             if s.command_latency_us != u32::MAX {
-                self.unit_latency.record(s.command_latency_us);
+                self.unit_latency.record(s.command_latency_us as u64);
+                self.window_unit_latency.record(s.command_latency_us as u64);
             }
         }
         let epoch = *self
@@ -441,8 +416,9 @@ impl Bridge {
     ) -> Result<Option<CommandFrame>, BridgeError> {
         self.stats.controller_commands += 1;
         if let Some(&(_, t)) = self.received.iter().find(|(s, _)| *s == c.answers_sample) {
-            self.controller_latency
-                .record(host_us.saturating_sub(t).min(u32::MAX as u64) as u32);
+            let us = host_us.saturating_sub(t);
+            self.controller_latency.record(us);
+            self.window_controller_latency.record(us);
         }
         let frame = match to_frame(c, self.cfg.watchdog_ticks) {
             Ok(f) => f,
@@ -577,8 +553,11 @@ impl Bridge {
         f
     }
 
-    /// A `/diagnostics` report: the counters and latency percentiles.
-    pub fn diagnostics(&self, stamp: Time, hardware_id: &str) -> DiagnosticArray {
+    /// The `/diagnostics` status: level (ERROR while no session is open or after a watchdog
+    /// trip, WARN after damaged or rejected frames, gaps or bad commands), a one-line summary,
+    /// the counters and the latency percentiles (`unit_latency_*`, `controller_latency_*`:
+    /// p50, p99, p99.9, max and count, from bounded histograms).
+    pub fn report(&self, r: &mut Report) {
         let s = &self.stats;
         let level = if !self.session_open || s.watchdog_trips > 0 {
             DiagnosticStatus::ERROR
@@ -587,76 +566,76 @@ impl Bridge {
         } else {
             DiagnosticStatus::OK
         };
-        let mut values = vec![
-            KeyValue::new("connected", self.session_open),
-            KeyValue::new("sessions", s.sessions),
-            KeyValue::new("sample_period_us", self.period_us),
-            KeyValue::new("samples", s.samples),
-            KeyValue::new("sequence_gaps", s.sequence_gaps),
-            KeyValue::new("crc_errors", s.corrupted_frames),
-            KeyValue::new("rejected_frames", s.rejected_frames),
-            KeyValue::new("late_commands", s.late_commands),
-            KeyValue::new("bad_commands", s.bad_commands),
-            KeyValue::new("overruns", s.overruns),
-            KeyValue::new("watchdog_trips", s.watchdog_trips),
-            KeyValue::new(
-                "watchdog_tripped",
-                self.last_status & status::WATCHDOG_TRIPPED != 0,
-            ),
-            KeyValue::new("commands_sent", s.commands_sent),
-            KeyValue::new("controller_commands", s.controller_commands),
-            KeyValue::new(
-                "rejected_controller_commands",
-                s.rejected_controller_commands,
-            ),
-            KeyValue::new("held_setpoints", s.held_setpoints),
-            KeyValue::new("stale_ticks", s.stale_ticks),
-            KeyValue::new("overtaken_samples", s.overtaken_samples),
-            KeyValue::new("lost_sample_answers", s.lost_sample_answers),
-            KeyValue::new("repeated_samples", s.repeated_samples),
-            KeyValue::new("link_repeat", self.options.repeat),
-            KeyValue::new("compact_samples", self.options.compact_samples),
-            KeyValue::new("compact_commands", self.options.compact_commands),
-        ];
-        for (name, l) in [
-            ("unit_latency", &self.unit_latency),
-            ("controller_latency", &self.controller_latency),
-        ] {
-            if let Some(p) = l.percentiles() {
-                values.push(KeyValue::new(&format!("{name}_p50_us"), p.p50));
-                values.push(KeyValue::new(&format!("{name}_p99_us"), p.p99));
-                values.push(KeyValue::new(&format!("{name}_max_us"), p.max));
-            }
-        }
+        let message = if self.session_open {
+            format!(
+                "{} samples, {} CRC errors, {} gaps, {} watchdog trips",
+                s.samples, s.corrupted_frames, s.sequence_gaps, s.watchdog_trips
+            )
+        } else {
+            format!(
+                "unit not connected: {}",
+                s.last_error
+                    .as_deref()
+                    .unwrap_or("waiting for the handshake")
+            )
+        };
+        r.status(level, message);
+        r.value("connected", self.session_open);
+        r.value("sessions", s.sessions);
+        r.value("sample_period_us", self.period_us);
+        r.value("samples", s.samples);
+        r.value("sequence_gaps", s.sequence_gaps);
+        r.value("crc_errors", s.corrupted_frames);
+        r.value("rejected_frames", s.rejected_frames);
+        r.value("late_commands", s.late_commands);
+        r.value("bad_commands", s.bad_commands);
+        r.value("overruns", s.overruns);
+        r.value("watchdog_trips", s.watchdog_trips);
+        r.value(
+            "watchdog_tripped",
+            self.last_status & status::WATCHDOG_TRIPPED != 0,
+        );
+        r.value("commands_sent", s.commands_sent);
+        r.value("controller_commands", s.controller_commands);
+        r.value(
+            "rejected_controller_commands",
+            s.rejected_controller_commands,
+        );
+        r.value("held_setpoints", s.held_setpoints);
+        r.value("stale_ticks", s.stale_ticks);
+        r.value("overtaken_samples", s.overtaken_samples);
+        r.value("lost_sample_answers", s.lost_sample_answers);
+        r.value("repeated_samples", s.repeated_samples);
+        r.value("link_repeat", self.options.repeat);
+        r.value("compact_samples", self.options.compact_samples);
+        r.value("compact_commands", self.options.compact_commands);
+        percentiles(r, "unit_latency", &self.unit_latency);
+        percentiles(r, "controller_latency", &self.controller_latency);
         if let Some(e) = &s.last_error {
-            values.push(KeyValue::new("last_error", e));
-        }
-        DiagnosticArray {
-            header: Header {
-                stamp,
-                frame_id: self.frame_id.clone(),
-            },
-            status: vec![DiagnosticStatus {
-                level,
-                name: "pendulum_bridge: lw-rcp02".into(),
-                message: if self.session_open {
-                    format!(
-                        "{} samples, {} CRC errors, {} gaps, {} watchdog trips",
-                        s.samples, s.corrupted_frames, s.sequence_gaps, s.watchdog_trips
-                    )
-                } else {
-                    format!(
-                        "unit not connected: {}",
-                        s.last_error
-                            .as_deref()
-                            .unwrap_or("waiting for the handshake")
-                    )
-                },
-                hardware_id: hardware_id.into(),
-                values,
-            }],
+            r.value("last_error", e);
         }
     }
+}
+
+/// `<name>_p50_us`, `_p99_us`, `_p999_us`, `_max_us` and `_count` of `h`, if it has values.
+pub fn percentiles(r: &mut Report, name: &str, h: &Histogram) {
+    if let Some(p) = h.percentiles() {
+        r.value(&format!("{name}_p50_us"), p.p50);
+        r.value(&format!("{name}_p99_us"), p.p99);
+        r.value(&format!("{name}_p999_us"), p.p999);
+        r.value(&format!("{name}_max_us"), p.max);
+        r.value(&format!("{name}_count"), p.count);
+    }
+}
+
+/// `p50 X us, p99 Y us, p99.9 Z us, max W us over N` of `h` (`n/a` if empty), for logs.
+pub fn describe(h: &Histogram) -> String {
+    h.percentiles().map_or("n/a".to_string(), |p| {
+        format!(
+            "p50 {} us, p99 {} us, p99.9 {} us, max {} us over {}",
+            p.p50, p.p99, p.p999, p.max, p.count
+        )
+    })
 }
 
 /// A controller command as a unit command frame (sequence and watchdog filled in later).
@@ -853,7 +832,8 @@ mod tests {
         assert_eq!(out.msg.last_command_sequence, 7);
         // Stamps: unit time on the wall-time offset of the first sample.
         assert_eq!(out.msg.header.stamp.as_nanos(), 5_000_000 + 1_000_000);
-        assert_eq!(b.unit_latency().values(), &[140]);
+        let l = b.unit_latency().percentiles().unwrap();
+        assert_eq!((l.count, l.max), (1, 140));
         let mut nan = ctrl(8, 2, 0.0);
         nan.pwm[3] = f32::NAN;
         let e = b.on_command(&nan, 0).unwrap_err();
@@ -878,8 +858,19 @@ mod tests {
         assert_eq!(st.sequence_gaps, 3); // 1→5; a repeated 5 is no gap
         assert_eq!(st.watchdog_trips, 1);
         assert_eq!((st.corrupted_frames, st.rejected_frames), (1, 1));
-        let d = b.diagnostics(Time::default(), "x");
-        assert_eq!(d.status[0].level, DiagnosticStatus::ERROR);
+        let mut r = Report::default();
+        b.report(&mut r);
+        assert_eq!(r.level, DiagnosticStatus::ERROR);
+        let value = |k: &str| {
+            r.values
+                .iter()
+                .find(|kv| kv.key == k)
+                .unwrap()
+                .value
+                .clone()
+        };
+        assert_eq!(value("crc_errors"), "1");
+        assert_eq!(value("sequence_gaps"), "3");
         assert!(b
             .on_info(
                 &Info {

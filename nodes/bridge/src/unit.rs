@@ -1,7 +1,8 @@
 //! The virtual LW-RCP02: the unit's tick semantics and watchdog over a [`DrivenPlant`]. Pure:
 //! [`VirtualUnit::tick`] takes the frames received since the last tick (with their arrival
-//! times on the unit clock) and returns the sample to push; the binary `pendulum-vunit` owns
-//! the clock and the link.
+//! times on the unit clock) and returns the sample to push; [`crate::vunit::Vunit`] paces it
+//! on the time its caller passes in, and the binary `pendulum-vunit` owns the clock and the
+//! link.
 //!
 //! ## Tick k (every `period_us`)
 //!
@@ -32,6 +33,7 @@
 
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
+use pendulum_runtime::stats::Histogram;
 
 use crate::plant::{DriveChain, DrivenPlant, PlantError};
 use crate::protocol::{
@@ -132,7 +134,7 @@ pub struct VirtualUnit {
     last_latency_us: u32,
     /// (sequence, unit time) of the last samples.
     history: std::collections::VecDeque<(u32, u64)>,
-    latencies: Vec<u32>,
+    latency: Histogram,
     stats: UnitStats,
     /// Sample sequence of the tick at which the last command was applied (0: none).
     last_applied_at: u32,
@@ -189,7 +191,7 @@ impl VirtualUnit {
             x0: x0.to_vec(),
             last_latency_us: u32::MAX,
             history: std::collections::VecDeque::with_capacity(256),
-            latencies: Vec::new(),
+            latency: Histogram::new(),
             stats: UnitStats::default(),
             last_applied_at: 0,
             options: LinkOptions::default(),
@@ -232,10 +234,10 @@ impl VirtualUnit {
         self.released
     }
 
-    /// Every unit-measured sample → command time \[µs\] so far (one per command that answered a
-    /// known sample).
-    pub fn latencies(&self) -> &[u32] {
-        &self.latencies
+    /// The unit-measured sample → command times \[µs\] so far (one per command that answered
+    /// a known sample), in a bounded histogram.
+    pub fn latency(&self) -> &Histogram {
+        &self.latency
     }
 
     /// Answers a handshake at unit time `now_us`: applies a requested period (only before the
@@ -332,7 +334,7 @@ impl VirtualUnit {
             if let Some(&(_, t)) = self.history.iter().find(|(s, _)| *s == c.answers_sample) {
                 let l = at.saturating_sub(t).min(u32::MAX as u64 - 1) as u32;
                 self.last_latency_us = l;
-                self.latencies.push(l);
+                self.latency.record(l as u64);
             }
             self.watchdog_ticks = c.watchdog_ticks;
             if c.flags & flags::CLEAR_WATCHDOG != 0 {
@@ -502,7 +504,8 @@ mod tests {
         let s = u.tick(&[a, b], false);
         assert!(s.status & status::ARMED != 0);
         assert_eq!(u.stats().commands_applied, 1);
-        assert_eq!(u.latencies(), &[300]);
+        let l = u.latency().percentiles().unwrap();
+        assert_eq!((l.count, l.max), (1, 300));
         // A HELLO of protocol 1.0 ends the options.
         u.hello(&Hello::default(), 0);
         assert!(matches!(u.sample_frame(&s), Frame::Sample(_)));

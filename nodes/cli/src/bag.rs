@@ -5,76 +5,110 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use pendulum_recorder::{read_bag, Bag, GapTracker};
-use pendulum_ros::args::Args;
+use pendulum_runtime::cli as parse;
 
 use crate::CliError;
 
 pub mod plot;
 pub mod summary;
 
-/// Usage of the `bag` group.
-pub const USAGE: &str = "\
-  pendulum bag recover IN.mcap OUT.mcap
-      rewrite the readable part of a cut-off or damaged recording into a finished, indexed file
-  pendulum bag info FILE.mcap
-      topics, types, message counts, time span, sequence gaps, metadata
-  pendulum bag summary FILE.mcap [--settle S] [--ns NS] [--json OUT.json]
-                       [--check-balance [--max-y M] [--max-theta-deg D]]
-                       [--check-swingup [--balance-window S]]
-      run summary: duration, gaps, max |y|, max |theta| after S s (default 5), final state,
-      loop latency, estimator error; --ns defaults to the namespace found in the file;
-      --check-balance fails (exit 1) unless |y| < M (0.05 m) and every |theta_i| < D (1 deg)
-      after S s and no recorded topic has a sequence gap; --check-swingup fails unless the
-      recorded swing-up reached balance and held every link within 2 deg of the target for
-      S s (default 10) after T with the cart inside +-0.5 m, and no topic has a gap
-  pendulum bag plot FILE.mcap OUT.png|OUT.svg [--ns NS]
-      cart position, link angles (true solid, estimate dashed) and control u against time";
+/// Recover, inspect, summarise and plot recordings (MCAP files written by
+/// pendulum-recorder).
+#[derive(clap::Args, Debug, Clone)]
+#[command(subcommand_required = true, arg_required_else_help = true)]
+pub struct BagArgs {
+    #[command(subcommand)]
+    pub command: BagCommand,
+}
 
-/// Runs `pendulum bag <args>`.
-pub fn run(args: &[String]) -> Result<(), CliError> {
-    let (sub, rest) = match args.split_first() {
-        Some((s, r)) => (s.as_str(), r),
-        None => return Err(CliError::usage("bag: no subcommand", USAGE)),
-    };
-    match sub {
-        "recover" => recover(rest),
-        "info" => info(rest),
-        "summary" => summary_cmd(rest),
-        "plot" => plot_cmd(rest),
-        "-h" | "--help" => Err(CliError::usage("help requested", USAGE)),
-        other => Err(CliError::usage(
-            format!("bag: unknown subcommand {other:?}"),
-            USAGE,
-        )),
+/// The `bag` subcommands.
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum BagCommand {
+    /// Rewrite the readable part of a cut-off or damaged recording into a finished, indexed
+    /// file (refuses to overwrite OUT).
+    Recover {
+        /// The cut-off recording.
+        #[arg(value_name = "IN.mcap")]
+        input: String,
+        /// The finished copy to write (must not exist).
+        #[arg(value_name = "OUT.mcap")]
+        output: String,
+    },
+    /// Topics, types, message counts, time span, sequence gaps and metadata of a recording.
+    Info {
+        /// The recording.
+        #[arg(value_name = "FILE.mcap")]
+        file: String,
+    },
+    Summary(SummaryArgs),
+    /// Cart position, link angles (true solid, estimate dashed) and control u against time.
+    Plot {
+        /// The recording.
+        #[arg(value_name = "FILE.mcap")]
+        file: String,
+        /// The figure to write: PNG, or SVG if the name ends in .svg.
+        #[arg(value_name = "OUT.png|OUT.svg")]
+        out: String,
+        /// Rig namespace (default: the one found in the file).
+        #[arg(long, value_name = "NS")]
+        ns: Option<String>,
+    },
+}
+
+/// Run summary of a recording, optionally with a pass/fail check (exit 1 on fail).
+///
+/// Duration, gaps, max |y|, max |theta| after the settling time, final state, loop latency,
+/// estimator error. --check-balance fails unless |y| < M and every |theta_i| < D after S s
+/// and no recorded topic has a sequence gap. --check-swingup fails unless the recorded
+/// swing-up reached balance and held every link within 2 deg of the target for the balance
+/// window after T with the cart inside +-0.5 m, and no topic has a gap.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SummaryArgs {
+    /// The recording.
+    #[arg(value_name = "FILE.mcap")]
+    pub file: String,
+    /// Settling time [s], >= 0: the "after S s" figures and the balance check start here.
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse::non_negative)]
+    pub settle: f64,
+    /// Rig namespace (default: the one found in the file).
+    #[arg(long, value_name = "NS")]
+    pub ns: Option<String>,
+    /// Also write the summary as JSON here.
+    #[arg(long, value_name = "OUT.json")]
+    pub json: Option<String>,
+    /// Fail (exit 1) unless the pendulum stayed balanced after the settling time.
+    #[arg(long)]
+    pub check_balance: bool,
+    /// With --check-balance: largest |y| allowed [m], > 0.
+    #[arg(long, value_name = "M", default_value_t = summary::BalanceLimits::default().max_y_m,
+          value_parser = parse::positive, requires = "check_balance")]
+    pub max_y: f64,
+    /// With --check-balance: largest |theta_i| allowed [deg], > 0.
+    #[arg(long, value_name = "D", default_value_t = summary::BalanceLimits::default().max_theta_deg,
+          value_parser = parse::positive, requires = "check_balance")]
+    pub max_theta_deg: f64,
+    /// Fail (exit 1) unless the recorded swing-up balanced.
+    #[arg(long)]
+    pub check_swingup: bool,
+    /// Balance window after T [s], > 0, of the swing-up figures and --check-swingup.
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = parse::positive)]
+    pub balance_window: f64,
+}
+
+/// Runs `pendulum bag ...`; returns the subcommand's name with the outcome (for the usage
+/// line of a usage error).
+pub fn run(a: &BagArgs) -> (&'static str, Result<(), CliError>) {
+    match &a.command {
+        BagCommand::Recover { input, output } => ("recover", recover(input, output)),
+        BagCommand::Info { file } => ("info", info(file)),
+        BagCommand::Summary(s) => ("summary", summary_cmd(s)),
+        BagCommand::Plot { file, out, ns } => ("plot", plot_cmd(file, out, ns.as_deref())),
     }
 }
 
-/// Parses options and exactly `n` positional arguments.
-fn parse(
-    args: &[String],
-    n: usize,
-    what: &str,
-    flags: &[&str],
-) -> Result<(Args, Vec<String>), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), flags, USAGE)?;
-    let pos = a.positional();
-    if pos.len() != n {
-        return Err(CliError::usage(
-            format!(
-                "bag {what}: expected {n} file argument(s), got {}",
-                pos.len()
-            ),
-            USAGE,
-        ));
-    }
-    Ok((a, pos))
-}
-
-fn recover(args: &[String]) -> Result<(), CliError> {
-    let (a, pos) = parse(args, 2, "recover", &[])?;
-    a.finish()?;
-    let report = pendulum_recorder::recover(Path::new(&pos[0]), Path::new(&pos[1]))
-        .context("bag recover")?;
+fn recover(input: &str, output: &str) -> Result<(), CliError> {
+    let report =
+        pendulum_recorder::recover(Path::new(input), Path::new(output)).context("bag recover")?;
     print!("{report}");
     Ok(())
 }
@@ -82,10 +116,12 @@ fn recover(args: &[String]) -> Result<(), CliError> {
 fn load(path: &str) -> anyhow::Result<Bag> {
     let bag = read_bag(Path::new(path))?;
     if !bag.is_complete() {
-        eprintln!(
-            "pendulum: warning: {path} is not a finished recording ({}); read {} of {} bytes. \
+        log::warn!(
+            "{path} is not a finished recording ({}); read {} of {} bytes. \
              `pendulum bag recover` writes a finished copy.",
-            bag.end.reason, bag.end.readable_bytes, bag.end.file_bytes
+            bag.end.reason,
+            bag.end.readable_bytes,
+            bag.end.file_bytes
         );
     }
     Ok(bag)
@@ -103,10 +139,8 @@ pub fn sequence_gaps(bag: &Bag) -> GapTracker {
     g
 }
 
-fn info(args: &[String]) -> Result<(), CliError> {
-    let (a, pos) = parse(args, 1, "info", &[])?;
-    a.finish()?;
-    let bag = load(&pos[0])?;
+fn info(file: &str) -> Result<(), CliError> {
+    let bag = load(file)?;
     println!(
         "file:     {} ({} bytes)",
         bag.path.display(),
@@ -163,32 +197,19 @@ fn info(args: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
-fn summary_cmd(args: &[String]) -> Result<(), CliError> {
-    let (mut a, pos) = parse(args, 1, "summary", &["check-balance", "check-swingup"])?;
-    let settle: f64 = a.get("settle", 5.0)?;
-    let ns = a.opt("ns");
-    let json = a.opt("json");
-    let check = a.flag("check-balance");
-    let check_swingup = a.flag("check-swingup");
-    let window: f64 = a.get("balance-window", 10.0)?;
-    let defaults = summary::BalanceLimits::default();
+fn summary_cmd(a: &SummaryArgs) -> Result<(), CliError> {
+    let (settle, window) = (a.settle, a.balance_window);
+    let (check, check_swingup) = (a.check_balance, a.check_swingup);
     let limits = summary::BalanceLimits {
-        max_y_m: a.get("max-y", defaults.max_y_m)?,
-        max_theta_deg: a.get("max-theta-deg", defaults.max_theta_deg)?,
+        max_y_m: a.max_y,
+        max_theta_deg: a.max_theta_deg,
     };
-    a.finish()?;
-    if !(settle.is_finite() && settle >= 0.0) {
-        return Err(CliError::usage(
-            format!("--settle {settle}: must be a non-negative number of seconds"),
-            USAGE,
-        ));
-    }
-    let bag = load(&pos[0])?;
-    let s = summary::summarise(&bag, ns.as_deref(), settle, window)?;
+    let bag = load(&a.file)?;
+    let s = summary::summarise(&bag, a.ns.as_deref(), settle, window)?;
     print!("{}", summary::to_text(&s));
-    if let Some(out) = json {
+    if let Some(out) = &a.json {
         let text = serde_json::to_string_pretty(&s).context("summary to JSON")?;
-        std::fs::write(&out, text + "\n").with_context(|| format!("writing {out}"))?;
+        std::fs::write(out, text + "\n").with_context(|| format!("writing {out}"))?;
         println!("wrote {out}");
     }
     if check_swingup {
@@ -227,13 +248,10 @@ fn summary_cmd(args: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
-fn plot_cmd(args: &[String]) -> Result<(), CliError> {
-    let (mut a, pos) = parse(args, 2, "plot", &[])?;
-    let ns = a.opt("ns");
-    a.finish()?;
-    let bag = load(&pos[0])?;
-    let fig = plot::figure(&bag, ns.as_deref())?;
-    let out = Path::new(&pos[1]);
+fn plot_cmd(file: &str, out_path: &str, ns: Option<&str>) -> Result<(), CliError> {
+    let bag = load(file)?;
+    let fig = plot::figure(&bag, ns)?;
+    let out = Path::new(out_path);
     if out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
@@ -242,7 +260,7 @@ fn plot_cmd(args: &[String]) -> Result<(), CliError> {
     } else {
         fig.save_png(out)
     }
-    .with_context(|| format!("writing {}", pos[1]))?;
-    println!("wrote {}", pos[1]);
+    .with_context(|| format!("writing {out_path}"))?;
+    println!("wrote {out_path}");
     Ok(())
 }

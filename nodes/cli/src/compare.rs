@@ -15,22 +15,39 @@ use pendulum_controller::two_dof::Reference;
 use pendulum_msgs::{ControllerStatus, JointState, Plan};
 use pendulum_plot::{Figure, Panel, Series, Style};
 use pendulum_recorder::read_bag;
-use pendulum_ros::args::Args;
-use pendulum_ros::topics::RigTopics;
+use pendulum_runtime::cli as parse;
+use pendulum_runtime::topics::RigTopics;
 use serde::Serialize;
 
 use crate::bag::plot::control_scale;
 use crate::bag::summary::{joint, Run};
 use crate::CliError;
 
-/// Usage of the group.
-pub const USAGE: &str = "\
-  pendulum compare RUN.mcap [RUN2.mcap ...] [--plan PLAN.json] [--out PREFIX]
-                   [--threshold-deg D] [--threshold-m M]
-      runs against their plan (--plan, else the plan recorded in the first bag, else the first
-      run): per-signal RMS and max error and the time the run departed (|error| > D deg for an
-      angle, default 10, > M m for y, default 0.05); writes PREFIX.json, PREFIX.png and
-      PREFIX.svg (default: next to the first bag)";
+/// Recorded runs against their plan, or against each other: errors, departure, plots.
+///
+/// The reference is --plan, else the plan recorded in the first bag, else the first run (the others
+/// are compared with it); everything comes from the MCAP files. Prints per-signal RMS and max error
+/// and the time the run departed (|error| above the threshold); writes PREFIX.json, PREFIX.png and
+/// PREFIX.svg (theta1..N, y and u, planned versus actual). Time base: plan time, 0 at the
+/// controller's first tracking status.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CompareArgs {
+    /// Recordings (MCAP) of the runs.
+    #[arg(value_name = "RUN.mcap", required = true)]
+    pub runs: Vec<String>,
+    /// The reference plan file (JSON, from `pendulum plan --out`).
+    #[arg(long, value_name = "PLAN.json")]
+    pub plan: Option<String>,
+    /// Prefix of the written files (default: next to the first bag, RUN.compare).
+    #[arg(long, value_name = "PREFIX")]
+    pub out: Option<String>,
+    /// An angle has departed when its error exceeds this [deg], > 0.
+    #[arg(long, value_name = "D", default_value_t = 10.0, value_parser = parse::positive)]
+    pub threshold_deg: f64,
+    /// The cart has departed when its position error exceeds this [m], > 0.
+    #[arg(long, value_name = "M", default_value_t = 0.05, value_parser = parse::positive)]
+    pub threshold_m: f64,
+}
 
 /// One signal of one run: time [s] and value (angles in degrees, y in m, u in m/s²).
 #[derive(Debug, Clone, Default)]
@@ -267,21 +284,11 @@ fn compare_signal(key: &str, run: &Signal, reference: &Signal, threshold: f64) -
     }
 }
 
-/// Runs `pendulum compare <args>`.
-pub fn run(args: &[String]) -> Result<(), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
-    let plan_path = a.opt("plan");
-    let out = a.opt("out");
-    let th_deg: f64 = a.get("threshold-deg", 10.0)?;
-    let th_m: f64 = a.get("threshold-m", 0.05)?;
-    let files = a.positional();
-    a.finish()?;
-    if files.is_empty() {
-        return Err(CliError::usage(
-            "compare: give at least one run (.mcap)",
-            USAGE,
-        ));
-    }
+/// Runs `pendulum compare`.
+pub fn run(a: &CompareArgs) -> Result<(), CliError> {
+    let (plan_path, out) = (&a.plan, a.out.clone());
+    let (th_deg, th_m) = (a.threshold_deg, a.threshold_m);
+    let files = &a.runs;
     let runs: Vec<RunSignals> = files
         .iter()
         .map(|f| load_run(f))
@@ -450,6 +457,10 @@ pub struct SwingupSummary {
     pub max_abs_ydot_m_s: f64,
     /// Largest |u| [m/s²].
     pub max_abs_u: f64,
+    /// Largest |u| over [T, T + window] [m/s²] (0 without samples there).
+    pub max_abs_u_after_t: f64,
+    /// RMS of u over [T, T + window] [m/s²] (0 without samples there).
+    pub u_rms_after_t: f64,
     /// Tracking error against the plan during [0, T] [deg], per link.
     pub tracking_deg: BTreeMap<String, SignalError>,
 }
@@ -492,6 +503,16 @@ pub fn swingup_summary(
             .get(k)
             .map_or(0.0, |s| s.v.iter().fold(0.0f64, |m, v| m.max(v.abs())))
     };
+    let u_after: Vec<f64> = r.signals.get("u").map_or_else(Vec::new, |s| {
+        s.t.iter()
+            .zip(&s.v)
+            .filter(|(t, _)| **t >= t_plan && **t <= t_plan + balance_window_s)
+            .map(|(_, v)| *v)
+            .collect()
+    });
+    let max_abs_u_after_t = u_after.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let u_rms_after_t =
+        (u_after.iter().fold(0.0, |s, v| s + v * v) / u_after.len().max(1) as f64).sqrt();
     let final_mode = r.modes.last().map(|(_, m)| m.clone());
     let reached = r.modes.iter().position(|(_, m)| m == "balance");
     let left = reached.and_then(|i| {
@@ -531,6 +552,8 @@ pub fn swingup_summary(
         max_abs_y_m: max_y,
         max_abs_ydot_m_s: max_abs("ydot"),
         max_abs_u: max_abs("u"),
+        max_abs_u_after_t,
+        u_rms_after_t,
         tracking_deg: tracking,
     }))
 }

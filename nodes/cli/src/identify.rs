@@ -11,44 +11,164 @@ use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
 use pendulum_plot::{Figure, Panel, Series, Style};
 use pendulum_recorder::read_bag;
-use pendulum_ros::args::Args;
+use pendulum_runtime::cli as parse;
 
+use crate::values::{count, MAX_ACCEL_WINDOW, MAX_FIT_ITERATIONS};
 use crate::CliError;
 
-/// Usage of `identify`.
-pub const USAGE: &str = "\
-  pendulum identify BAG... --rig START.yaml --out RIG.yaml [--channels FILE] [--ns NS]
-                    [--segment S] [--max-rel-se F] [--noise COUNTS] [--max-iterations N]
-                    [--json REPORT.json] [--name NAME] [--truth RIG0.yaml]
-                    [--input commanded|cart [--accel-window W]]
-      fit the model's identifiable combinations (a_ii, b_i, joint frictions c_i, pivot
-      distances L_i; b_1 fixes the scale) to the encoder angles of the recordings, with the
-      recorded cart acceleration as the input: multiple shooting (segments of S s, default
-      0.25) + Levenberg-Marquardt, exact Jacobians. Prints each parameter with its relative
-      standard error, 95 % interval and the experiments that identify it; a parameter whose
-      relative standard error exceeds F (default 0.01) is not identified and stays at the start
-      value. Writes RIG.yaml (start rig's masses kept, see pendulum_identify::combos) only if
-      it is physical. --noise: encoder noise assumed besides quantisation (weights only).
-      --truth (simulated recordings): also print each combination's error against that rig.
-      --input cart: the input is the cart acceleration measured by the cart encoder
-      (Savitzky-Golay second derivative over 2W samples, default W = 15) instead of the
-      commanded one: for a drive that does not follow the command (a velocity loop)";
+/// Identify the rig's model parameters from recorded runs and write the identified rig.
+///
+/// Fits the model's identifiable combinations (a_ii, b_i, joint frictions c_i, pivot distances L_i;
+/// b_1 fixes the scale) to the encoder angles of the recordings, with the recorded cart
+/// acceleration as the input: multiple shooting + Levenberg-Marquardt, exact Jacobians. Prints each
+/// parameter with its relative standard error, 95 % interval and the experiments that identify it;
+/// a parameter whose relative standard error exceeds --max-rel-se is not identified and stays at
+/// the start value. Writes RIG.yaml (the start rig's masses kept, see pendulum_identify::combos)
+/// only if it is physical. Progress goes to stderr.
+#[derive(clap::Args, Debug, Clone)]
+pub struct IdentifyArgs {
+    /// Recordings (MCAP) to fit.
+    #[arg(value_name = "BAG", required = true)]
+    pub bags: Vec<String>,
+    /// Start rig (YAML): the initial values, the masses kept and the sensors.
+    #[arg(long, value_name = "START.yaml")]
+    pub rig: String,
+    /// The identified rig file to write.
+    #[arg(long, value_name = "RIG.yaml")]
+    pub out: String,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+    /// Multiple-shooting segment length [s], > 0.
+    #[arg(long, value_name = "S", default_value_t = FitOptions::default().segment_s, value_parser = parse::positive)]
+    pub segment: f64,
+    /// A parameter whose relative standard error exceeds F (> 0) is not identified.
+    #[arg(long, value_name = "F", default_value_t = FitOptions::default().max_rel_se, value_parser = parse::positive)]
+    pub max_rel_se: f64,
+    /// Encoder noise assumed besides quantisation, std [counts], >= 0 (weights only).
+    #[arg(long, value_name = "COUNTS", default_value_t = FitOptions::default().noise_counts, value_parser = parse::non_negative)]
+    pub noise: f64,
+    /// Most Levenberg-Marquardt iterations per fit, 1..=10000.
+    #[arg(long, value_name = "N", default_value_t = FitOptions::default().max_iterations, value_parser = count::<1, MAX_FIT_ITERATIONS>)]
+    pub max_iterations: usize,
+    /// Also write the fit report (JSON) here.
+    #[arg(long, value_name = "REPORT.json")]
+    pub json: Option<String>,
+    /// Name of the identified rig (default: the stem of --out).
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
+    /// For simulated recordings: the true rig, to print each combination's error against.
+    #[arg(long, value_name = "RIG0.yaml")]
+    pub truth: Option<String>,
+}
 
-/// Usage of `validate`.
-pub const VALIDATE_USAGE: &str = "\
-  pendulum validate BAG --rig RIG.yaml [--baseline RIG0.yaml] [--plot OUT.png]
-                    [--threshold-deg D] [--init-window S] [--ns NS] [--channels FILE]
-                    [--json OUT.json] [--input commanded|cart [--accel-window W]]
-      replay the recorded cart acceleration open loop on the rig's model from the recorded
-      start (initial rates fitted over the first S s, default 0.2) and report when simulated
-      and recorded angles part by more than D deg (default 5) and the RMS over the first 2 s;
-      --baseline compares a second rig (e.g. the start of the identification); --plot draws
-      recorded and simulated angles and the error
-  pendulum validate --rig RIG.yaml --plan PLAN.json --plant PLANT.yaml [--noise COUNTS]
-      lockstep swing-ups of PLAN (made by `pendulum plan` for RIG) with the estimator and
-      controller designed on RIG, on a simulated plant PLANT (e.g. the true rig of a simulated
-      identification): the 2-DOF run (success = balanced within 2 deg for 10 s after T) and the
-      feedforward-only run (paper 1's measure: how long it follows the plan, to 10 deg)";
+/// Where the recordings are read from and what the fit's input is (`identify`, and
+/// `validate` on a recording).
+#[derive(clap::Args, Debug, Clone)]
+pub struct RecordingArgs {
+    /// Channel map (YAML) of the recordings (default: cart on encoder 0, links on 1..,
+    /// acceleration on DAC 0).
+    #[arg(long, value_name = "FILE")]
+    pub channels: Option<String>,
+    /// Rig namespace (default: the one found in each recording).
+    #[arg(long, value_name = "NS")]
+    pub ns: Option<String>,
+    /// The input: the commanded cart acceleration (an ideal drive), or the cart acceleration
+    /// measured by the cart encoder (for a drive that does not follow the command, e.g. a
+    /// velocity loop). Default: commanded.
+    #[arg(long, value_enum, value_name = "commanded|cart")]
+    pub input: Option<InputArg>,
+    /// With --input cart: half window W of the Savitzky-Golay second derivative [samples],
+    /// 2..=1000 (default 15: 2W samples).
+    #[arg(long, value_name = "W", value_parser = count::<2, MAX_ACCEL_WINDOW>)]
+    pub accel_window: Option<usize>,
+}
+
+/// `--input`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputArg {
+    /// The commanded acceleration.
+    Commanded,
+    /// The cart encoder's acceleration.
+    Cart,
+}
+
+/// Default `--accel-window` [samples].
+const ACCEL_WINDOW: usize = 15;
+
+impl RecordingArgs {
+    /// The fit's input; --accel-window without --input cart is a usage error (it would be
+    /// ignored).
+    fn input(&self) -> Result<Input, CliError> {
+        match (self.input.unwrap_or(InputArg::Commanded), self.accel_window) {
+            (InputArg::Commanded, None) => Ok(Input::Commanded),
+            (InputArg::Commanded, Some(_)) => {
+                Err(CliError::usage("--accel-window needs --input cart"))
+            }
+            (InputArg::Cart, w) => Ok(Input::Cart(w.unwrap_or(ACCEL_WINDOW))),
+        }
+    }
+
+    /// Whether any of these options was given (they mean nothing without a recording).
+    fn any_given(&self) -> bool {
+        self.channels.is_some()
+            || self.ns.is_some()
+            || self.input.is_some()
+            || self.accel_window.is_some()
+    }
+}
+
+/// Check a rig's model on a held-out recording, or a plan on a simulated plant.
+///
+/// On a recording: replays the recorded cart acceleration open loop on the rig's model from
+/// the recorded start and reports when simulated and recorded angles part by more than
+/// --threshold-deg, and the RMS over the first 2 s. The initial rates are fitted over the
+/// first --init-window s; --baseline compares a second rig (e.g. the start of the
+/// identification); --plot draws recorded and simulated angles and the error.
+///
+/// With --plan PLAN.json --plant PLANT.yaml (no recording): lockstep swing-ups of PLAN (made
+/// by `pendulum plan` for --rig) with the estimator and controller designed on --rig, on the
+/// simulated plant PLANT (e.g. the true rig of a simulated identification): the 2-DOF run
+/// (success = balanced within 2 deg for 10 s after T) and the feedforward-only run (paper 1's
+/// measure: how long it follows the plan, to 10 deg).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ValidateArgs {
+    /// The held-out recording (MCAP); not with --plan.
+    #[arg(
+        value_name = "BAG",
+        required_unless_present = "plan",
+        conflicts_with = "plan"
+    )]
+    pub bag: Option<String>,
+    /// The rig (YAML) to validate.
+    #[arg(long, value_name = "RIG.yaml")]
+    pub rig: String,
+    /// On a recording: a second rig to compare (e.g. the start of the identification).
+    #[arg(long, value_name = "RIG0.yaml", conflicts_with = "plan")]
+    pub baseline: Option<String>,
+    /// On a recording: draw recorded and simulated angles and the error (PNG).
+    #[arg(long, value_name = "OUT.png", conflicts_with = "plan")]
+    pub plot: Option<String>,
+    /// On a recording: simulated and recorded angles part at this error [deg], > 0.
+    #[arg(long, value_name = "D", default_value_t = 5.0, value_parser = parse::positive, conflicts_with = "plan")]
+    pub threshold_deg: f64,
+    /// On a recording: the initial rates are fitted over the first S s, > 0.
+    #[arg(long, value_name = "S", default_value_t = 0.2, value_parser = parse::positive, conflicts_with = "plan")]
+    pub init_window: f64,
+    /// On a recording: write the report (JSON) here.
+    #[arg(long, value_name = "OUT.json", conflicts_with = "plan")]
+    pub json: Option<String>,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+    /// The plan (JSON from `pendulum plan --out` for --rig) to run in lockstep on --plant.
+    #[arg(long, value_name = "PLAN.json", requires = "plant")]
+    pub plan: Option<String>,
+    /// With --plan: the simulated plant's rig (YAML).
+    #[arg(long, value_name = "PLANT.yaml", requires = "plan")]
+    pub plant: Option<String>,
+    /// With --plan: std of the simulated encoder noise [counts], >= 0.
+    #[arg(long, value_name = "COUNTS", default_value_t = 0.5, value_parser = parse::non_negative, requires = "plan")]
+    pub noise: f64,
+}
 
 /// Where the fit's input comes from.
 #[derive(Debug, Clone, Copy)]
@@ -57,18 +177,6 @@ enum Input {
     Commanded,
     /// The cart encoder's acceleration (Savitzky–Golay, half window in samples).
     Cart(usize),
-}
-
-fn input_option(a: &mut Args, usage: &str) -> Result<Input, CliError> {
-    let w: usize = a.get("accel-window", 15)?;
-    match a.get("input", "commanded".to_string())?.as_str() {
-        "commanded" => Ok(Input::Commanded),
-        "cart" => Ok(Input::Cart(w)),
-        o => Err(CliError::usage(
-            format!("--input {o:?}: commanded or cart"),
-            usage,
-        )),
-    }
 }
 
 fn load_experiment(
@@ -80,8 +188,8 @@ fn load_experiment(
 ) -> anyhow::Result<Experiment> {
     let bag = read_bag(Path::new(path)).with_context(|| format!("cannot read {path}"))?;
     if !bag.is_complete() {
-        eprintln!(
-            "pendulum: warning: {path} is not a finished recording ({}); using what is readable",
+        log::warn!(
+            "{path} is not a finished recording ({}); using what is readable",
             bag.end.reason
         );
     }
@@ -101,42 +209,30 @@ fn load_experiment(
     })
 }
 
-/// Runs `pendulum identify <args>`.
-pub fn run(args: &[String]) -> Result<(), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
-    let rig_path: String = a.required("rig")?;
-    let out: String = a.required("out")?;
-    let ns = a.opt("ns");
-    let channels = a.opt("channels");
-    let json = a.opt("json");
-    let truth = a.opt("truth");
-    let input = input_option(&mut a, USAGE)?;
-    let d = FitOptions::default();
+/// Runs `pendulum identify`.
+pub fn run(a: &IdentifyArgs) -> Result<(), CliError> {
+    let input = a.recording.input()?;
     let opts = FitOptions {
-        segment_s: a.get("segment", d.segment_s)?,
-        max_rel_se: a.get("max-rel-se", d.max_rel_se)?,
-        noise_counts: a.get("noise", d.noise_counts)?,
-        max_iterations: a.get("max-iterations", d.max_iterations)?,
-        ..d
+        segment_s: a.segment,
+        max_rel_se: a.max_rel_se,
+        noise_counts: a.noise,
+        max_iterations: a.max_iterations,
+        ..FitOptions::default()
     };
-    let bags = a.positional();
-    let name_default = Path::new(&out).file_stem().map_or_else(
-        || "identified".to_string(),
-        |s| s.to_string_lossy().into_owned(),
-    );
-    let name: String = a.get("name", name_default)?;
-    a.finish()?;
-    if bags.is_empty() {
-        return Err(CliError::usage("identify: no recordings given", USAGE));
-    }
+    let name = a.name.clone().unwrap_or_else(|| {
+        Path::new(&a.out).file_stem().map_or_else(
+            || "identified".to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        )
+    });
     Ok(identify_cmd(
-        &rig_path,
-        &out,
-        &bags,
-        ns.as_deref(),
-        channels.as_deref(),
-        json,
-        truth.as_deref(),
+        &a.rig,
+        &a.out,
+        &a.bags,
+        a.recording.ns.as_deref(),
+        a.recording.channels.as_deref(),
+        a.json.clone(),
+        a.truth.as_deref(),
         &name,
         &opts,
         input,
@@ -161,8 +257,8 @@ fn identify_cmd(
     let mut exps = Vec::new();
     for b in bags {
         let e = load_experiment(b, ns, channels, &start, input)?;
-        eprintln!(
-            "pendulum identify: {}: {} samples ({:.2} s), links moved by {} counts",
+        log::info!(
+            "identify: {}: {} samples ({:.2} s), links moved by {} counts",
             e.name,
             e.len(),
             e.duration(),
@@ -177,14 +273,19 @@ fn identify_cmd(
     let sc = Combos::from_rig(&start)?;
     let t0 = std::time::Instant::now();
     let rep = identify(&exps, &sc, opts, &mut |p| {
-        eprintln!(
-            "pendulum identify: pass {} iteration {:2}: cost {:.6e}, rms {:.3} counts, \
+        log::info!(
+            "identify: pass {} iteration {:2}: cost {:.6e}, rms {:.3} counts, \
              continuity defect {:.2e}, lambda {:.1e}",
-            p.pass, p.iteration, p.cost, p.rms_counts, p.max_defect, p.lambda
+            p.pass,
+            p.iteration,
+            p.cost,
+            p.rms_counts,
+            p.max_defect,
+            p.lambda
         )
     })?;
-    eprintln!(
-        "pendulum identify: {} iterations in {:.1} s{}",
+    log::info!(
+        "identify: {} iterations in {:.1} s{}",
         rep.iterations,
         t0.elapsed().as_secs_f64(),
         if rep.converged {
@@ -370,53 +471,39 @@ fn rig_yaml(rig: &Rig, rep: &FitReport, start: &str, bags: &[String]) -> String 
     s
 }
 
-/// Runs `pendulum validate <args>`.
-pub fn run_validate(args: &[String]) -> Result<(), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), &[], VALIDATE_USAGE)?;
-    let rig_path: String = a.required("rig")?;
-    let baseline = a.opt("baseline");
-    let plot = a.opt("plot");
-    let json = a.opt("json");
-    let ns = a.opt("ns");
-    let channels = a.opt("channels");
-    let thr_deg: f64 = a.get("threshold-deg", 5.0)?;
-    let init: f64 = a.get("init-window", 0.2)?;
-    let input = input_option(&mut a, VALIDATE_USAGE)?;
-    let plan = a.opt("plan");
-    let plant = a.opt("plant");
-    let noise: f64 = a.get("noise", 0.5)?;
-    let pos = a.positional();
-    a.finish()?;
-    match (plan, plant) {
-        (Some(plan), Some(plant)) if pos.is_empty() => {
-            return Ok(swingup_check(&rig_path, &plan, &plant, noise)?);
+/// Runs `pendulum validate`.
+pub fn run_validate(a: &ValidateArgs) -> Result<(), CliError> {
+    match (&a.plan, &a.plant, &a.bag) {
+        (Some(plan), Some(plant), None) => {
+            // The recording's own options conflict with --plan in the declaration; these
+            // are shared with `identify` (which has no --plan), so they are checked here.
+            if a.recording.any_given() {
+                return Err(CliError::usage(
+                    "validate --plan: --channels, --ns, --input and --accel-window are for a recording",
+                ));
+            }
+            Ok(swingup_check(&a.rig, plan, plant, a.noise)?)
         }
-        (None, None) => {}
-        _ => {
-            return Err(CliError::usage(
-                "validate: --plan and --plant go together, without a recording",
-                VALIDATE_USAGE,
-            ))
+        (None, None, Some(bag)) => {
+            let input = a.recording.input()?;
+            Ok(validate_cmd(
+                &a.rig,
+                a.baseline.clone(),
+                a.plot.clone(),
+                a.json.clone(),
+                bag,
+                a.recording.ns.as_deref(),
+                a.recording.channels.as_deref(),
+                a.threshold_deg,
+                a.init_window,
+                input,
+            )?)
         }
+        // clap's requires/conflicts rule the other combinations out.
+        _ => Err(CliError::usage(
+            "validate: a recording, or --plan and --plant together without one",
+        )),
     }
-    if pos.len() != 1 {
-        return Err(CliError::usage(
-            format!("validate: expected 1 recording, got {}", pos.len()),
-            VALIDATE_USAGE,
-        ));
-    }
-    Ok(validate_cmd(
-        &rig_path,
-        baseline,
-        plot,
-        json,
-        &pos[0],
-        ns.as_deref(),
-        channels.as_deref(),
-        thr_deg,
-        init,
-        input,
-    )?)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -590,11 +677,17 @@ fn swingup_check(
             start_error: vec![0.0; model.links.len()],
             noise_counts: noise,
             seed: 1,
-            filter: pendulum_estimator::FilterKind::Ekf,
+            estimator: pendulum_estimator::EstimatorConfig {
+                filter: pendulum_estimator::FilterKind::Ekf,
+                ..pendulum_estimator::EstimatorConfig::default()
+            },
+            hold_s: 0.0,
             balance_s: 10.0,
+            settle_s: 0.0,
             tolerance_deg: 2.0,
             rate_hz: 1000.0,
-            balance_gain: None,
+            balance_weights: None,
+            max_tracking_error: None,
         };
         let o = crate::scenario::run(&r)?;
         println!(

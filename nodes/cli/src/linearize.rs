@@ -1,19 +1,40 @@
 //! `pendulum linearize`: the rig's model linearised at an equilibrium, and its LQR gain.
 
 use anyhow::Context as _;
-use pendulum_controller::{LqBalance, LqConfig, LqWeights};
+use pendulum_controller::{LqBalance, LqConfig};
 use pendulum_model::{CartPendulum, Equilibrium, Rig};
-use pendulum_ros::args::Args;
+use pendulum_runtime::cli as parse;
 use serde::Serialize;
 
+use crate::values;
 use crate::CliError;
 
-/// Usage of the group.
-pub const USAGE: &str = "\
-  pendulum linearize --rig FILE [--equilibrium up-up-up] [--lqr [--q Q1,..] [--r R]]
-      A ((2N+3)x(2N+3)) and B ((2N+3)x1) of the model at the equilibrium (state
-      [y, theta1..N, ydot, theta1dot..N, int y]), their eigenvalues, and with --lqr the LQR
-      gain K (u = -K (x - x_eq)) with its closed-loop eigenvalues and Riccati residual, as JSON";
+/// The rig's model linearised at an equilibrium (and its LQR gain), as JSON.
+///
+/// A ((2N+3)x(2N+3)) and B ((2N+3)x1) of the model at the equilibrium, with state [y, theta1..N,
+/// ydot, theta1dot..N, int y], and their eigenvalues, on stdout. With --lqr also the LQR gain K (u
+/// = -K (x - x_eq)) of pendulum-controller's balancing design, its closed-loop eigenvalues and the
+/// Riccati residual.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LinearizeArgs {
+    /// Rig file (YAML), e.g. nodes/model/rigs/triple-table2.yaml.
+    #[arg(long, value_name = "FILE")]
+    pub rig: String,
+    /// Equilibrium, one pose per link from the cart up, e.g. up-up-up or down-up-down
+    /// (default: every link up).
+    #[arg(long, value_name = "E", value_parser = values::equilibrium)]
+    pub equilibrium: Option<String>,
+    /// Also design the LQR at the equilibrium and print its gain.
+    #[arg(long)]
+    pub lqr: bool,
+    /// With --lqr: diagonal of Q, 2N+3 comma-separated values >= 0 in state order (default:
+    /// pendulum-controller's).
+    #[arg(long, value_name = "Q1,..", value_parser = values::weights, requires = "lqr")]
+    pub q: Option<std::vec::Vec<f64>>,
+    /// With --lqr: input weight R > 0 [(m/s^2)^-2] (default: pendulum-controller's).
+    #[arg(long, value_name = "R", value_parser = parse::positive, requires = "lqr")]
+    pub r: Option<f64>,
+}
 
 #[derive(Serialize)]
 struct Lqr {
@@ -50,22 +71,14 @@ fn state_names(n: usize) -> Vec<String> {
     s
 }
 
-/// Runs `pendulum linearize <args>`.
-pub fn run(args: &[String]) -> Result<(), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), &["lqr"], USAGE)?;
-    let rig_path: String = a.required("rig")?;
-    let eq = a.opt("equilibrium");
-    let with_lqr = a.flag("lqr");
-    let q = a.opt("q");
-    let r = a.opt("r");
-    a.finish()?;
-
-    let rig = Rig::load(&rig_path).map_err(anyhow::Error::from)?;
+/// Runs `pendulum linearize`.
+pub fn run(a: &LinearizeArgs) -> Result<(), CliError> {
+    let rig = Rig::load(&a.rig).map_err(anyhow::Error::from)?;
     let model = CartPendulum::new(&rig).map_err(anyhow::Error::from)?;
     let n = model.n_links();
-    let eq = match eq {
+    let eq = match &a.equilibrium {
         None => Equilibrium::upright(n),
-        Some(e) => Equilibrium::parse_for(&e, n).map_err(anyhow::Error::from)?,
+        Some(e) => Equilibrium::parse_for(e, n).map_err(anyhow::Error::from)?,
     };
     let (am, bm) = model.linearize(&eq).map_err(anyhow::Error::from)?;
     let eigenvalues = am
@@ -73,14 +86,14 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
         .iter()
         .map(|c| [c.re, c.im])
         .collect();
-    let lqr = if with_lqr {
+    let lqr = if a.lqr {
         let mut cfg = LqConfig::upright(n);
         cfg.equilibrium = eq.clone();
-        if let Some(q) = q {
-            cfg.weights.q = LqWeights::parse_q(&q).map_err(anyhow::Error::from)?;
+        if let Some(q) = &a.q {
+            cfg.weights.q = q.clone();
         }
-        if let Some(r) = r {
-            cfg.weights.r = r.parse().with_context(|| format!("--r {r:?}"))?;
+        if let Some(r) = a.r {
+            cfg.weights.r = r;
         }
         let (q, r) = (cfg.weights.q.clone(), cfg.weights.r);
         let c = LqBalance::new(&rig, cfg).map_err(anyhow::Error::from)?;
@@ -96,9 +109,6 @@ pub fn run(args: &[String]) -> Result<(), CliError> {
             riccati_residual: c.riccati_residual(),
         })
     } else {
-        if q.is_some() || r.is_some() {
-            return Err(CliError::usage("--q and --r need --lqr", USAGE));
-        }
         None
     };
     let out = Linearization {

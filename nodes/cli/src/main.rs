@@ -1,5 +1,6 @@
-//! `pendulum`: the project's command-line tool. One module per subcommand group; `main`
-//! only dispatches.
+//! `pendulum`: the project's command-line tool. One module per subcommand group, each with its
+//! argument struct (clap derive: the struct is the declaration and the `--help` text);
+//! `main` parses, installs the logger and dispatches.
 //!
 //! | command | what |
 //! |---|---|
@@ -8,13 +9,25 @@
 //! | `pendulum bag summary FILE [--settle S] [--ns NS] [--json OUT]` | run summary (see [`bag::summary`]) |
 //! | `pendulum bag plot FILE OUT.png [--ns NS]` | cart position, link angles and control of a run |
 //! | `pendulum linearize --rig FILE [--equilibrium E] [--lqr]` | A, B at an equilibrium (and the LQR gain) as JSON |
+//! | `pendulum plan`, `transitions` | trajectory planning (see [`plan`], [`transitions`]) |
+//! | `pendulum sweep` | many lockstep swing-ups with randomised errors (see [`sweep`]) |
+//! | `pendulum compare` | recorded runs against their plan (see [`compare`]) |
+//! | `pendulum identify`, `validate` | model parameters from recordings, and their check |
+//! | `pendulum urdf --rig FILE [--fk Q1,..]` | the rig's URDF (or the model's points at a state, JSON) |
 //!
-//! Exit codes: 0 success, 1 failure, 2 usage error. No subcommand touches DDS.
+//! Exit codes: 0 success (and `--help`), 1 failure, 2 usage error. No subcommand touches DDS:
+//! the crate links the node libraries without their `ros` feature.
 //!
-//! To add a group (e.g. `linearize`): a module with `pub const USAGE` and
-//! `pub fn run(args: &[String]) -> Result<(), CliError>`, and one line in [`COMMANDS`].
+//! Diagnostics (warnings, progress of long fits) go through the `log` facade to stderr, level
+//! from `RUST_LOG` (default `info`); errors are printed once, here, with their context chain.
+//!
+//! To add a group: a module with a `clap::Args` struct and `pub fn run(&Args) -> Result<(),
+//! CliError>`, and one variant in [`Command`].
 
+use std::io::Write as _;
 use std::process::ExitCode;
+
+use clap::{CommandFactory as _, Parser, Subcommand};
 
 mod bag;
 mod compare;
@@ -24,28 +37,23 @@ mod plan;
 mod scenario;
 mod sweep;
 mod transitions;
+mod urdf;
+mod values;
 
 /// A failed command: wrong usage (exit 2, usage printed) or a failure (exit 1).
 #[derive(Debug)]
 pub enum CliError {
-    /// Bad arguments: the problem and the usage text to print.
-    Usage {
-        /// What is wrong.
-        problem: String,
-        /// How to call the command.
-        usage: String,
-    },
+    /// Arguments that parse but do not fit (e.g. with the rig file): what is wrong. Printed
+    /// with the usage of the subcommand that was run.
+    Usage(String),
     /// The command ran and failed.
     Failed(anyhow::Error),
 }
 
 impl CliError {
-    /// A usage error with `usage`.
-    pub fn usage(problem: impl Into<String>, usage: &str) -> Self {
-        CliError::Usage {
-            problem: problem.into(),
-            usage: usage.to_string(),
-        }
+    /// A usage error.
+    pub fn usage(problem: impl Into<String>) -> Self {
+        CliError::Usage(problem.into())
     }
 }
 
@@ -55,41 +63,91 @@ impl From<anyhow::Error> for CliError {
     }
 }
 
-impl From<pendulum_ros::args::ArgError> for CliError {
-    fn from(e: pendulum_ros::args::ArgError) -> Self {
-        CliError::Usage {
-            problem: e.problem,
-            usage: e.usage,
-        }
+/// The pendulum project's offline tool: recordings, planning, sweeps, identification.
+///
+/// Linearisation, trajectory planning, lockstep swing-up sweeps, comparison of runs with
+/// plans, identification and validation of models. No subcommand touches DDS.
+///
+/// Exit codes: 0 success, 1 failure, 2 usage error. Diagnostics go to stderr, their level
+/// from RUST_LOG (default info).
+#[derive(Parser, Debug)]
+#[command(name = "pendulum", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Every subcommand group.
+#[derive(Subcommand, Debug)]
+enum Command {
+    Bag(bag::BagArgs),
+    Linearize(linearize::LinearizeArgs),
+    Plan(plan::PlanArgs),
+    Transitions(transitions::TransitionsArgs),
+    Sweep(sweep::SweepArgs),
+    Compare(compare::CompareArgs),
+    Identify(identify::IdentifyArgs),
+    Validate(identify::ValidateArgs),
+    Urdf(urdf::UrdfArgs),
+}
+
+impl Command {
+    /// Runs the command; returns with the error the subcommand path (`["bag", "info"]`),
+    /// whose usage a usage error is printed with.
+    fn run(&self) -> Result<(), (Vec<&'static str>, CliError)> {
+        let (path, result) = match self {
+            Command::Bag(a) => {
+                let (sub, r) = bag::run(a);
+                (vec!["bag", sub], r)
+            }
+            Command::Linearize(a) => (vec!["linearize"], linearize::run(a)),
+            Command::Plan(a) => (vec!["plan"], plan::run(a)),
+            Command::Transitions(a) => (vec!["transitions"], transitions::run(a)),
+            Command::Sweep(a) => (vec!["sweep"], sweep::run(a)),
+            Command::Compare(a) => (vec!["compare"], compare::run(a)),
+            Command::Identify(a) => (vec!["identify"], identify::run(a)),
+            Command::Validate(a) => (vec!["validate"], identify::run_validate(a)),
+            Command::Urdf(a) => (vec!["urdf"], urdf::run(a)),
+        };
+        result.map_err(|e| (path, e))
     }
 }
 
-/// A subcommand group: name, usage, entry point (gets the arguments after its name).
-type Command = (
-    &'static str,
-    &'static str,
-    fn(&[String]) -> Result<(), CliError>,
-);
-
-/// Every subcommand group.
-const COMMANDS: &[Command] = &[
-    ("bag", bag::USAGE, bag::run),
-    ("linearize", linearize::USAGE, linearize::run),
-    ("plan", plan::USAGE, plan::run),
-    ("transitions", transitions::USAGE, transitions::run),
-    ("sweep", sweep::USAGE, sweep::run),
-    ("compare", compare::USAGE, compare::run),
-    ("identify", identify::USAGE, identify::run),
-    ("validate", identify::VALIDATE_USAGE, identify::run_validate),
-];
-
-fn usage() -> String {
-    let mut s = String::from("usage: pendulum <command> ...\n\ncommands:\n");
-    for (_, u, _) in COMMANDS {
-        s.push_str(u);
-        s.push('\n');
+/// The usage error `problem` of subcommand `path`, in clap's form (the problem, the
+/// subcommand's usage line, the pointer to `--help`).
+fn usage_error(path: &[&str], problem: &str) -> clap::Error {
+    let mut cmd = Cli::command();
+    // Built from the top, so that the usage line reads `pendulum bag info ...`.
+    cmd.build();
+    let mut sub = cmd;
+    for name in path {
+        // Every name comes from a parsed Command variant, so each is found; should one not
+        // be, the error is still printed, with the parent's usage.
+        match sub.find_subcommand(name) {
+            Some(s) => sub = s.clone(),
+            None => break,
+        }
     }
-    s
+    sub.error(clap::error::ErrorKind::ValueValidation, problem)
+}
+
+/// The logger: env_logger behind the `log` facade, to stderr, level from `RUST_LOG` (default
+/// `info`; the node libraries that `sweep` and `validate` run by the hundred at `warn`), each
+/// line `pendulum: ...` (`pendulum: warning: ...` for warnings), as the CLI's own messages
+/// always read.
+fn init_logging() {
+    let mut b = env_logger::Builder::new();
+    b.filter_level(log::LevelFilter::Info);
+    for m in ["pendulum_sim", "pendulum_estimator", "pendulum_controller"] {
+        b.filter_module(m, log::LevelFilter::Warn);
+    }
+    b.parse_env(env_logger::Env::default())
+        .format(|buf, r| match r.level() {
+            log::Level::Info => writeln!(buf, "pendulum: {}", r.args()),
+            log::Level::Warn => writeln!(buf, "pendulum: warning: {}", r.args()),
+            l => writeln!(buf, "pendulum: {}: {}", l.as_str().to_lowercase(), r.args()),
+        })
+        .init();
 }
 
 fn main() -> ExitCode {
@@ -99,34 +157,43 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    let result = match argv.first().map(String::as_str) {
-        None => Err(CliError::usage("no command given", &usage())),
-        Some("-h" | "--help" | "help") => {
-            print!("{}", usage());
-            return ExitCode::SUCCESS;
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            // --help and --version go to stdout with exit 0, usage errors to stderr with 2.
+            let _ = e.print();
+            return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
         }
-        Some(name) => match COMMANDS.iter().find(|(n, _, _)| *n == name) {
-            Some((_, _, run)) => run(&argv[1..]),
-            None => Err(CliError::usage(
-                format!("unknown command {name:?}"),
-                &usage(),
-            )),
-        },
     };
-    match result {
+    init_logging();
+    match cli.command.run() {
         Ok(()) => ExitCode::SUCCESS,
-        Err(CliError::Usage { problem, usage }) => {
-            if problem == "help requested" {
-                println!("{usage}");
-                return ExitCode::SUCCESS;
-            }
-            eprintln!("pendulum: {problem}\n\n{usage}");
+        Err((path, CliError::Usage(problem))) => {
+            let _ = usage_error(&path, &problem).print();
             ExitCode::from(2)
         }
-        Err(CliError::Failed(e)) => {
+        Err((_, CliError::Failed(e))) => {
             eprintln!("pendulum: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// clap's own consistency checks of every argument declaration (names, groups,
+    /// requirements, defaults that parse).
+    #[test]
+    fn the_declaration_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn usage_errors_name_the_subcommand() {
+        let e = usage_error(&["bag", "summary"], "the problem").to_string();
+        assert!(e.contains("the problem"), "{e}");
+        assert!(e.contains("pendulum bag summary"), "{e}");
     }
 }

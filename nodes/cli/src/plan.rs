@@ -5,105 +5,183 @@
 use std::time::Instant;
 
 use anyhow::Context as _;
-use pendulum_model::{CartPendulum, Rig};
+use pendulum_model::{CartPendulum, Rig, Scheme};
 use pendulum_planner::plan::{finish_plan, PlanFile};
-use pendulum_planner::planner::{plan, PlanError, PlanRequest};
+use pendulum_planner::planner::{plan_checked, PlanError, PlanRequest, Solution};
 use pendulum_planner::sqp::Globalisation;
 use pendulum_planner::tvlqr::LqWeights;
 use pendulum_planner::verify::VerifyOptions;
-use pendulum_ros::args::Args;
+use pendulum_runtime::cli as parse;
 
+use crate::values::{self, count, MAX_INTERVALS, MAX_REFINEMENTS, MAX_SQP_ITERATIONS, MAX_STARTS};
 use crate::CliError;
 
-/// Usage of `pendulum plan`.
-pub const USAGE: &str = "\
-  pendulum plan --rig FILE --from E --to E [--R R] [--intervals N] [--scheme hs|trap]
-                [--coarse N] [--guesses T1,T2,..] [--starts K] [--seed S] [--homotopy-r R0]
-                [--umax A] [--vmax V] [--ymax Y] [--tmax T] [--max-iter N]
-                [--mesh-tol E] [--refinements K] [--max-intervals N] [--max-rate W]
-                [--globalisation filter|merit] [--lq-q Q1,..,Q2N+3] [--lq-r R]
-                [--out plan.json]
-      plan a transition between equilibria (e.g. down-down-down -> up-up-up); prints T,
-      status, iterations, solve time and the re-simulation error. --max-rate bounds every
-      |joint rate| (default 20 rad/s, 0: free); --lq-q/--lq-r are the TVLQR weights
-      (default Q = 200 on y and angles, 1 on rates, 10 on int y; R = 0.1)";
+/// Plan one transition between two equilibria (collocation + SQP), with its TVLQR gains.
+///
+/// Plans e.g. down-down-down -> up-up-up by direct collocation and SQP, verifies it by
+/// re-simulation and computes its TVLQR gains. Prints T, status, iterations, solve time and the
+/// re-simulation error; --out writes the plan file (t, x*, u*, K and the solver report) that
+/// pendulum-controller, `pendulum sweep` and `pendulum validate` read. Exits 1 if the plan did not
+/// converge.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PlanArgs {
+    /// Rig file (YAML), e.g. nodes/model/rigs/triple-table2.yaml.
+    #[arg(long, value_name = "FILE")]
+    pub rig: String,
+    /// Start equilibrium, one pose per link from the cart up, e.g. down-down-down.
+    #[arg(long, value_name = "E", value_parser = values::equilibrium)]
+    pub from: String,
+    /// Target equilibrium, e.g. up-up-up.
+    #[arg(long, value_name = "E", value_parser = values::equilibrium)]
+    pub to: String,
+    /// Write the plan file (JSON) here.
+    #[arg(long, value_name = "PLAN.json")]
+    pub out: Option<String>,
+    #[command(flatten)]
+    pub planner: PlanOptions,
+    /// TVLQR weights: diagonal of Q, 2N+3 comma-separated values >= 0 in state order
+    /// [y, theta1..N, ydot, theta1dot..N, int y] (default 200 on y and the angles, 1 on the
+    /// rates, 10 on int y).
+    #[arg(long, value_name = "Q1,..", value_parser = values::weights, help_heading = "Tracking gains")]
+    pub lq_q: Option<std::vec::Vec<f64>>,
+    /// TVLQR input weight R > 0 [(m/s^2)^-2] (default 0.1).
+    #[arg(long, value_name = "R", value_parser = parse::positive, help_heading = "Tracking gains")]
+    pub lq_r: Option<f64>,
+}
+
+/// Line-search globalisation of the SQP.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GlobalisationArg {
+    /// Filter line search (Waechter & Biegler).
+    Filter,
+    /// Armijo decrease of the l1 merit function.
+    Merit,
+}
+
+/// The planner's options, shared by `pendulum plan` and `pendulum transitions` (a
+/// [`PlanRequest`] without its equilibria). Defaults are [`PlanRequest::new`]'s, cart limits
+/// the rig's.
+#[derive(clap::Args, Debug, Clone)]
+#[command(next_help_heading = "Planner options")]
+pub struct PlanOptions {
+    /// Input weight R >= 0 of the objective int (1 + R u^2) dt [s^4/m^2]; 0: minimum time.
+    #[arg(long = "R", value_name = "R", default_value_t = 0.0, value_parser = parse::non_negative)]
+    pub r_weight: f64,
+    /// Collocation intervals of the final grid, 2..=5000.
+    #[arg(long, value_name = "N", default_value_t = 60, value_parser = count::<2, MAX_INTERVALS>)]
+    pub intervals: usize,
+    /// Collocation scheme: hs (Hermite-Simpson) or trap (trapezoidal).
+    #[arg(long, value_name = "hs|trap", default_value = "hs", value_parser = parse_scheme)]
+    pub scheme: Scheme,
+    /// Intervals of the coarse grid of the multi-start stage, 2..=5000.
+    #[arg(long, value_name = "N", default_value_t = 30, value_parser = count::<2, MAX_INTERVALS>)]
+    pub coarse: usize,
+    /// Duration guesses of the multi-start [s], comma-separated, each > 0, at most 100
+    /// (default 2.5).
+    #[arg(long, value_name = "T1,T2,..", value_parser = values::durations)]
+    pub guesses: Option<std::vec::Vec<f64>>,
+    /// Extra randomly perturbed starts per (direction pattern, guess), 0..=1000.
+    #[arg(long, value_name = "K", default_value_t = 0, value_parser = count::<0, MAX_STARTS>)]
+    pub starts: usize,
+    /// Seed of the perturbed starts.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    pub seed: u64,
+    /// Smallest R of the coarse stage's homotopy (its start) [s^4/m^2], >= 0.
+    #[arg(long, value_name = "R0", default_value_t = 0.1, value_parser = parse::non_negative)]
+    pub homotopy_r: f64,
+    /// Bound on |u| = |cart acceleration| [m/s^2], > 0 (default: the rig's limit).
+    #[arg(long, value_name = "A", value_parser = parse::positive)]
+    pub umax: Option<f64>,
+    /// Bound on |cart velocity| [m/s], > 0 (default: the rig's limit).
+    #[arg(long, value_name = "V", value_parser = parse::positive)]
+    pub vmax: Option<f64>,
+    /// Bound on |cart position| [m], > 0 (default: the rig's limit).
+    #[arg(long, value_name = "Y", value_parser = parse::positive)]
+    pub ymax: Option<f64>,
+    /// Longest transition T [s], > 0.2 (the shortest the planner allows).
+    #[arg(long, value_name = "T", default_value_t = 15.0, value_parser = longest_duration)]
+    pub tmax: f64,
+    /// SQP iterations per solve, 1..=100000.
+    #[arg(long, value_name = "N", default_value_t = 1000, value_parser = count::<1, MAX_SQP_ITERATIONS>)]
+    pub max_iter: usize,
+    /// Mesh refinement: largest accepted local error of an interval, >= 0 (0: no refinement).
+    #[arg(long, value_name = "E", default_value_t = 1e-4, value_parser = parse::non_negative)]
+    pub mesh_tol: f64,
+    /// Mesh refinement: most rounds after the fine solve, 0..=100 (0: off).
+    #[arg(long, value_name = "K", default_value_t = 0, value_parser = count::<0, MAX_REFINEMENTS>)]
+    pub refinements: usize,
+    /// Accuracy rounds: most extra refinements of a converged plan whose re-simulation check
+    /// fails (each to a tenth of the largest local error), 0..=100 (0: accept it as it is).
+    #[arg(long, value_name = "K", default_value_t = 4, value_parser = count::<0, MAX_REFINEMENTS>)]
+    pub accuracy_rounds: usize,
+    /// Mesh refinement: most intervals of a refined mesh, 2..=5000.
+    #[arg(long, value_name = "N", default_value_t = 600, value_parser = count::<2, MAX_INTERVALS>)]
+    pub max_intervals: usize,
+    /// Bound on every |joint rate| [rad/s], >= 0 (0: free).
+    #[arg(long, value_name = "W", default_value_t = DEFAULT_MAX_RATE, value_parser = parse::non_negative)]
+    pub max_rate: f64,
+    /// Step acceptance of the SQP line search.
+    #[arg(long, value_enum, value_name = "filter|merit", default_value_t = GlobalisationArg::Filter)]
+    pub globalisation: GlobalisationArg,
+}
 
 /// Default `--max-rate` [rad/s]: see [`pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE`].
 const DEFAULT_MAX_RATE: f64 = pendulum_planner::planner::SWINGUP_MAX_JOINT_RATE;
 
-/// A comma-separated list of duration guesses [s] (`--NAME T1,T2,..`), each finite and > 0.
-pub(crate) fn duration_list(name: &str, text: &str, usage: &str) -> Result<Vec<f64>, CliError> {
-    let v: Vec<f64> = text
-        .split(',')
-        .map(|v| v.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| CliError::usage(format!("--{name} {text:?}: {e}"), usage))?;
-    if v.is_empty() || v.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
-        return Err(CliError::usage(
-            format!("--{name} {text:?}: durations must be finite and > 0"),
-            usage,
-        ));
-    }
-    Ok(v)
+fn parse_scheme(s: &str) -> Result<Scheme, String> {
+    s.parse()
 }
 
-/// Reads the planner options (see [`USAGE`]) into a request.
-pub(crate) fn request(
-    a: &mut Args,
-    rig: &Rig,
-    from: &str,
-    to: &str,
-) -> Result<PlanRequest, CliError> {
-    let mut req = PlanRequest::new(rig, from, to);
-    req.r_weight = a.get("R", req.r_weight)?;
-    req.intervals = a.get("intervals", req.intervals)?;
-    req.coarse_intervals = a.get("coarse", req.coarse_intervals)?;
-    if let Some(s) = a.opt("scheme") {
-        req.scheme = s.parse().map_err(|e: String| CliError::usage(e, USAGE))?;
+/// The shortest transition the planner allows [s]: the lower end of
+/// [`PlanRequest::t_bounds`] as [`PlanRequest::new`] sets it (`--tmax` must lie above it).
+const SHORTEST_T: f64 = 0.2;
+
+/// `--tmax`: finite and > [`SHORTEST_T`].
+fn longest_duration(s: &str) -> Result<f64, String> {
+    let v = parse::positive(s)?;
+    if v > SHORTEST_T {
+        Ok(v)
+    } else {
+        Err(format!("{v}: must be > {SHORTEST_T} s"))
     }
-    if let Some(g) = a.opt("guesses") {
-        req.duration_guesses = duration_list("guesses", &g, USAGE)?;
-    }
-    req.random_starts = a.get("starts", req.random_starts)?;
-    req.seed = a.get("seed", req.seed)?;
-    req.homotopy_r = a.get("homotopy-r", req.homotopy_r)?;
-    req.limits.acceleration = a.get("umax", req.limits.acceleration)?;
-    req.limits.velocity = a.get("vmax", req.limits.velocity)?;
-    req.limits.position = a.get("ymax", req.limits.position)?;
-    req.t_bounds.1 = a.get("tmax", req.t_bounds.1)?;
-    req.max_iter = a.get("max-iter", req.max_iter)?;
-    req.mesh_tolerance = a.get("mesh-tol", req.mesh_tolerance)?;
-    req.max_refinements = a.get("refinements", req.max_refinements)?;
-    req.max_intervals = a.get("max-intervals", req.max_intervals)?;
-    if let Some(g) = a.opt("globalisation") {
-        req.globalisation = match g.as_str() {
-            "filter" => Globalisation::Filter,
-            "merit" => Globalisation::Merit,
-            _ => {
-                return Err(CliError::usage(
-                    format!("--globalisation {g:?}: expected filter or merit"),
-                    USAGE,
-                ))
-            }
+}
+
+impl PlanOptions {
+    /// The request for `from` -> `to` on `rig` with these options.
+    pub fn request(&self, rig: &Rig, from: &str, to: &str) -> PlanRequest {
+        let mut req = PlanRequest::new(rig, from, to);
+        req.r_weight = self.r_weight;
+        req.intervals = self.intervals;
+        req.coarse_intervals = self.coarse;
+        req.scheme = self.scheme;
+        if let Some(g) = &self.guesses {
+            req.duration_guesses = g.clone();
+        }
+        req.random_starts = self.starts;
+        req.seed = self.seed;
+        req.homotopy_r = self.homotopy_r;
+        if let Some(v) = self.umax {
+            req.limits.acceleration = v;
+        }
+        if let Some(v) = self.vmax {
+            req.limits.velocity = v;
+        }
+        if let Some(v) = self.ymax {
+            req.limits.position = v;
+        }
+        req.t_bounds.1 = self.tmax;
+        req.max_iter = self.max_iter;
+        req.mesh_tolerance = self.mesh_tol;
+        req.max_refinements = self.refinements;
+        req.max_intervals = self.max_intervals;
+        req.accuracy_rounds = self.accuracy_rounds;
+        req.globalisation = match self.globalisation {
+            GlobalisationArg::Filter => Globalisation::Filter,
+            GlobalisationArg::Merit => Globalisation::Merit,
         };
+        req.max_joint_rate = (self.max_rate > 0.0).then_some(self.max_rate);
+        req
     }
-    let rate: f64 = a.get("max-rate", DEFAULT_MAX_RATE)?;
-    req.max_joint_rate = (rate > 0.0).then_some(rate);
-    Ok(req)
-}
-
-/// The TVLQR weights of `--lq-q` (diagonal of Q, 2N+3 values) and `--lq-r` (R), else
-/// [`LqWeights::default_for`].
-pub(crate) fn lq_weights(a: &mut Args, n_links: usize) -> Result<LqWeights, CliError> {
-    let q = a.opt("lq-q");
-    let r: Option<f64> = match a.opt("lq-r") {
-        None => None,
-        Some(t) => Some(
-            t.parse()
-                .map_err(|e| CliError::usage(format!("--lq-r {t:?}: {e}"), USAGE))?,
-        ),
-    };
-    LqWeights::from_options(n_links, q.as_deref(), r).map_err(|e| CliError::usage(e, USAGE))
 }
 
 /// One line of numbers for a plan.
@@ -154,32 +232,46 @@ pub(crate) fn summary(p: &PlanFile, seconds: f64) -> String {
 }
 
 /// Runs `pendulum plan`.
-pub fn run(args: &[String]) -> Result<(), CliError> {
-    let mut a = Args::parse(args.iter().cloned(), &[], USAGE)?;
-    let rig_path: String = a.required("rig")?;
-    let from: String = a.required("from")?;
-    let to: String = a.required("to")?;
-    let out = a.opt("out");
+pub fn run(a: &PlanArgs) -> Result<(), CliError> {
+    let rig_path = &a.rig;
+    let (from, to) = (&a.from, &a.to);
     let text =
-        std::fs::read_to_string(&rig_path).with_context(|| format!("cannot read {rig_path}"))?;
+        std::fs::read_to_string(rig_path).with_context(|| format!("cannot read {rig_path}"))?;
     let rig = Rig::from_yaml_str(&text).with_context(|| rig_path.clone())?;
-    let req = request(&mut a, &rig, &from, &to)?;
-    let weights = lq_weights(&mut a, rig.links.len())?;
-    a.finish()?;
+    let req = a.planner.request(&rig, from, to);
+    // The number of Q entries depends on the rig: checked here, a usage error as before.
+    let q_text = a.lq_q.as_ref().map(|q| {
+        q.iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    });
+    let weights = LqWeights::from_options(rig.links.len(), q_text.as_deref(), a.lq_r)
+        .map_err(|e| CliError::usage(format!("--lq-q/--lq-r: {e}")))?;
     let failed = |e: PlanError| CliError::Failed(anyhow::anyhow!("{rig_path}: {e}"));
     let t0 = Instant::now();
     let model = CartPendulum::new(&rig).map_err(|e| failed(e.into()))?;
-    let sol = plan(&model, &req).map_err(failed)?;
-    let nlp = t0.elapsed().as_secs_f64();
-    let mut p =
-        finish_plan(&text, &rig, &req, &VerifyOptions::default(), &weights, sol).map_err(failed)?;
+    let vopts = VerifyOptions::default();
+    // The accuracy rounds' checks are timed apart from the NLP solves.
+    let mut check_s = 0.0;
+    let mut accept = |sol: &Solution| {
+        let t = Instant::now();
+        let ok = finish_plan(&text, &rig, &req, &vopts, &weights, sol.clone())
+            .is_ok_and(|p| p.verified());
+        check_s += t.elapsed().as_secs_f64();
+        ok
+    };
+    let sol = plan_checked(&model, &req, &mut accept).map_err(failed)?;
+    let nlp = t0.elapsed().as_secs_f64() - check_s;
+    let mut p = finish_plan(&text, &rig, &req, &vopts, &weights, sol).map_err(failed)?;
     p.nlp_seconds = Some(nlp);
     let secs = t0.elapsed().as_secs_f64();
     println!("{} -> {} on {}: {}", from, to, rig.name, summary(&p, secs));
+    println!("accuracy: {}", p.accuracy());
     println!("optimum: {}", p.chosen);
-    if let Some(path) = out {
+    if let Some(path) = &a.out {
         let json = serde_json::to_string_pretty(&p).context("serialise plan")?;
-        std::fs::write(&path, json).with_context(|| format!("cannot write {path}"))?;
+        std::fs::write(path, json).with_context(|| format!("cannot write {path}"))?;
         println!("wrote {path}");
     }
     if p.status.converged() {

@@ -38,7 +38,7 @@ fn truth(t: f64) -> (Vec<f64>, Vec<f64>) {
 
 /// 10 s at 100 Hz; sample 500 is missing (both its MCAP sequence and RcpSample.sequence).
 fn write_bag(path: &Path) {
-    let qos = pendulum_ros::qos::offered_qos_yaml(&pendulum_ros::qos::stream());
+    let qos = pendulum_runtime::Qos::STREAM.offered_qos_yaml();
     let mut w = BagWriter::create(path).unwrap();
     w.write_metadata(
         "run",
@@ -309,7 +309,7 @@ fn info_plot_recover_and_usage() {
     assert_eq!(code, 1);
     assert!(err.contains("not an MCAP file"), "{err}");
 
-    // Usage errors exit 2 with the usage.
+    // Usage errors exit 2 with the usage (clap's wording: "Usage:" and "--help").
     for args in [
         &[][..],
         &["nope"][..],
@@ -317,13 +317,16 @@ fn info_plot_recover_and_usage() {
         &["bag", "info"][..],
         &["bag", "summary", b, "--bogus", "1"][..],
         &["bag", "summary", b, "--settle", "abc"][..],
+        &["bag", "summary", b, "--settle", "-1"][..],
+        // A flag takes no value: the extra word is an error, not swallowed.
+        &["bag", "summary", b, "--check-balance", "1"][..],
+        // The limits belong to the check.
+        &["bag", "summary", b, "--max-y", "0.1"][..],
+        &["bag", "info", b, b][..],
     ] {
         let (code, _, err) = pendulum(args);
         assert_eq!(code, 2, "{args:?}: {err}");
-        assert!(
-            err.contains("usage") || err.contains("pendulum bag"),
-            "{err}"
-        );
+        assert!(err.contains("Usage:") || err.contains("--help"), "{err}");
     }
     cleanup(&dir);
 }
@@ -384,4 +387,255 @@ fn transitions_retry_failed_ones_from_other_guesses() {
     assert_ne!(code, 0);
     assert!(err.contains("--retry-guesses"), "{err}");
     cleanup(&dir);
+}
+
+/// Every subcommand has its help (exit 0, on stdout) with the options and their units.
+#[test]
+fn every_subcommand_has_help() {
+    for (args, wants) in [
+        (
+            &["--help"][..],
+            &["linearize", "transitions", "validate", "bag"][..],
+        ),
+        (
+            &["bag", "--help"][..],
+            &["recover", "info", "summary", "plot"][..],
+        ),
+        (
+            &["bag", "recover", "--help"][..],
+            &["IN.mcap", "OUT.mcap"][..],
+        ),
+        (&["bag", "info", "--help"][..], &["FILE.mcap"][..]),
+        (
+            &["bag", "summary", "--help"][..],
+            &["--check-swingup", "[default: 5]"][..],
+        ),
+        (&["bag", "plot", "--help"][..], &["--ns"][..]),
+        (
+            &["linearize", "--help"][..],
+            &["--equilibrium", "--lqr"][..],
+        ),
+        (
+            &["plan", "--help"][..],
+            &["--intervals", "[s^4/m^2]", "[default: 60]"][..],
+        ),
+        (
+            &["transitions", "--help"][..],
+            &["--retry-guesses", "[default: 2,3,4]"][..],
+        ),
+        (
+            &["sweep", "--help"][..],
+            &["--param-error", "[default: 200]"][..],
+        ),
+        (
+            &["compare", "--help"][..],
+            &["--threshold-deg", "[deg]"][..],
+        ),
+        (
+            &["identify", "--help"][..],
+            &["--max-rel-se", "--accel-window"][..],
+        ),
+        (&["validate", "--help"][..], &["--plant", "--baseline"][..]),
+        (&["help", "plan"][..], &["--from"][..]),
+    ] {
+        let (code, out, err) = pendulum(args);
+        assert_eq!(code, 0, "{args:?}: {err}");
+        for w in wants {
+            assert!(out.contains(w), "{args:?} help lacks {w:?}:\n{out}");
+        }
+    }
+}
+
+/// Sizes that allocate or run in proportion to the value are bounded when the arguments are
+/// parsed: exit 2, the bound named, nothing run (`plan --intervals 100000000` used to run
+/// until the kernel killed it at 24 GB). The bounds are also in the help.
+#[test]
+fn sizes_are_bounded_at_parse_time() {
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/rigs/single.yaml");
+    let rig = rig.to_str().unwrap();
+    let owned = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<String>>();
+    let with = |base: &[String], extra: &[&str]| {
+        let mut v = base.to_vec();
+        v.extend(extra.iter().map(|x| x.to_string()));
+        v
+    };
+    let plan = owned(&["plan", "--rig", rig, "--from", "down", "--to", "up"]);
+    let transitions = owned(&["transitions", "--rig", rig]);
+    let sweep = owned(&["sweep", "--rig", rig, "--plan", "/nonexistent/plan.json"]);
+    let identify = owned(&[
+        "identify",
+        "/nonexistent.mcap",
+        "--rig",
+        rig,
+        "--out",
+        "/nonexistent/x.yaml",
+    ]);
+    // 101 guesses, one more than a list may hold.
+    let many = vec!["1"; 101].join(",");
+    let many = many.as_str();
+    for (args, bound) in [
+        (with(&plan, &["--intervals", "100000000"]), "2..=5000"),
+        (with(&plan, &["--coarse", "5001"]), "2..=5000"),
+        (with(&plan, &["--max-intervals", "1000000"]), "2..=5000"),
+        (with(&plan, &["--intervals", "1"]), "2..=5000"),
+        (with(&plan, &["--refinements", "1000"]), "0..=100"),
+        (with(&plan, &["--max-iter", "10000000"]), "1..=100000"),
+        (with(&plan, &["--starts", "100000"]), "0..=1000"),
+        (with(&plan, &["--guesses", many]), "at most 100"),
+        (
+            with(&transitions, &["--retry-guesses", many]),
+            "at most 100",
+        ),
+        (with(&sweep, &["--runs", "100001"]), "1..=100000"),
+        (with(&sweep, &["--runs", "0"]), "1..=100000"),
+        (with(&sweep, &["--balance", "1e9"]), "3600"),
+        (
+            with(&identify, &["--max-iterations", "1000000"]),
+            "1..=10000",
+        ),
+        (
+            with(
+                &identify,
+                &["--input", "cart", "--accel-window", "99999999999"],
+            ),
+            "2..=1000",
+        ),
+    ] {
+        let (code, out, err) = pendulum(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(bound), "{args:?}: {err}");
+        assert!(out.is_empty(), "{args:?} ran: {out}");
+    }
+    let (_, out, _) = pendulum(&["plan", "--help"]);
+    for bound in [
+        "2..=5000",
+        "1..=100000",
+        "0..=1000",
+        "at most 100",
+        "0..=100 ",
+    ] {
+        assert!(out.contains(bound), "plan --help lacks {bound}:\n{out}");
+    }
+    let (_, out, _) = pendulum(&["sweep", "--help"]);
+    assert!(
+        out.contains("1..=100000") && out.contains("(0, 3600]"),
+        "{out}"
+    );
+}
+
+/// A repeated option is an error (it used to keep the last value silently); so is an option
+/// that is not declared, and a value that is not a number where one is needed.
+#[test]
+fn repeated_and_malformed_options_are_usage_errors() {
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/rigs/single.yaml");
+    let rig = rig.to_str().unwrap();
+    for (args, what) in [
+        (
+            &[
+                "plan",
+                "--rig",
+                rig,
+                "--from",
+                "down",
+                "--to",
+                "up",
+                "--intervals",
+                "30",
+                "--intervals",
+                "40",
+            ][..],
+            "cannot be used multiple times",
+        ),
+        (
+            &["linearize", "--rig", rig, "--rig", rig][..],
+            "cannot be used multiple times",
+        ),
+        (
+            &["linearize", "--rig", rig, "--lqr", "--lqr"][..],
+            "cannot be used multiple times",
+        ),
+        (
+            &["linearize", "--rig", rig, "--q", "1,1,1,1,1"][..],
+            "--lqr",
+        ),
+        (&["linearize", "--rig", rig, "--lqr", "--r", "0"][..], "--r"),
+        (
+            &["plan", "--rig", rig, "--from", "down", "--to", "sideways"][..],
+            "sideways",
+        ),
+        (
+            &[
+                "plan", "--rig", rig, "--from", "down", "--to", "up", "--R", "nan",
+            ][..],
+            "--R",
+        ),
+        (
+            &[
+                "plan", "--rig", rig, "--from", "down", "--to", "up", "--scheme", "euler",
+            ][..],
+            "euler",
+        ),
+        (
+            &[
+                "plan", "--rig", rig, "--from", "down", "--to", "up", "--tmax", "0.1",
+            ][..],
+            "0.2",
+        ),
+        // The number of Q weights depends on the rig: 2N+3 = 5 for the single pendulum.
+        (
+            &[
+                "plan", "--rig", rig, "--from", "down", "--to", "up", "--lq-q", "1,2",
+            ][..],
+            "needs 5",
+        ),
+        (
+            &[
+                "sweep",
+                "--rig",
+                rig,
+                "--plan",
+                "p.json",
+                "--param-error",
+                "0.5",
+            ][..],
+            "--param-error",
+        ),
+        (
+            &["sweep", "--rig", rig, "--plan", "p.json", "--filter", "ukf"][..],
+            "ukf",
+        ),
+        (
+            &["validate", "--rig", rig, "--plan", "p.json"][..],
+            "--plant",
+        ),
+        (
+            &[
+                "validate", "--rig", rig, "--plan", "p.json", "--plant", rig, "x.mcap",
+            ][..],
+            "cannot be used with",
+        ),
+        (
+            &["validate", "--rig", rig, "x.mcap", "--noise", "1"][..],
+            "--plan",
+        ),
+        (
+            &[
+                "identify",
+                "x.mcap",
+                "--rig",
+                rig,
+                "--out",
+                "o.yaml",
+                "--accel-window",
+                "5",
+            ][..],
+            "--input cart",
+        ),
+        (&["compare"][..], "RUN.mcap"),
+    ] {
+        let (code, out, err) = pendulum(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(what), "{args:?}: {err}");
+        assert!(out.is_empty(), "{args:?} ran: {out}");
+    }
 }

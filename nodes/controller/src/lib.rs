@@ -28,6 +28,9 @@
 //! The controller reads `rcp/sample` only to learn which sample sequence a joint state's stamp
 //! belongs to ([`SampleIndex`]), so that each command names the sample it answers.
 
+#[cfg(feature = "cli")]
+pub mod cli;
+pub mod node;
 pub mod two_dof;
 
 use std::collections::VecDeque;
@@ -131,8 +134,18 @@ pub struct LqBalance {
     closed_loop: Vec<(f64, f64)>,
 }
 
+/// `x.rem_euclid(m)` for m > 0, skipping the remainder where it is the identity (x already
+/// in [0, m)): the same value, bit for bit, without a `fmod` call per joint and sample.
+pub(crate) fn rem_euclid(x: f64, m: f64) -> f64 {
+    if (0.0..m).contains(&x) {
+        x
+    } else {
+        x.rem_euclid(m)
+    }
+}
+
 fn wrap_pi(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let w = rem_euclid(a + std::f64::consts::PI, std::f64::consts::TAU) - std::f64::consts::PI;
     if w == -std::f64::consts::PI {
         std::f64::consts::PI
     } else {
@@ -201,6 +214,11 @@ impl LqBalance {
     /// Closed-loop eigenvalues (re, im) [1/s] of the linearised model.
     pub fn closed_loop_eigenvalues(&self) -> &[(f64, f64)] {
         &self.closed_loop
+    }
+
+    /// The rig's acceleration limit [m/s²] the output is clamped to.
+    pub fn acceleration_limit(&self) -> f64 {
+        self.u_limit
     }
 
     /// The latched fault, if any.
@@ -290,6 +308,13 @@ pub fn joint_names(n_links: usize) -> Vec<String> {
 /// The state vector [y, θ1…θN, ẏ, θ̇1…θ̇N] (2N+2) of a joint state whose names must be
 /// `names` (see [`joint_names`]), with finite positions and velocities; else why not.
 pub fn joint_state_vector(js: &JointState, names: &[String]) -> Result<Vec<f64>, String> {
+    let mut x = vec![0.0; 2 * names.len()];
+    joint_state_into(js, names, &mut x)?;
+    Ok(x)
+}
+
+/// [`joint_state_vector`] into `out` (length 2·names, else an error), allocation-free.
+pub fn joint_state_into(js: &JointState, names: &[String], out: &mut [f64]) -> Result<(), String> {
     if js.name != names {
         return Err(format!("names {:?}, expected {:?}", js.name, names));
     }
@@ -309,7 +334,13 @@ pub fn joint_state_vector(js: &JointState, names: &[String]) -> Result<Vec<f64>,
     {
         return Err("non-finite value".into());
     }
-    Ok(js.position.iter().chain(&js.velocity).copied().collect())
+    if out.len() != 2 * k {
+        return Err(format!("{} state slots for {k} joints", out.len()));
+    }
+    let (p, v) = out.split_at_mut(k);
+    p.copy_from_slice(&js.position);
+    v.copy_from_slice(&js.velocity);
+    Ok(())
 }
 
 /// The command that applies `out` through `map`: `sequence`, the sample it `answers`, and the

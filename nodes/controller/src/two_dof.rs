@@ -10,7 +10,8 @@
 //!
 //! | mode | output | leaves for |
 //! |---|---|---|
-//! | `Idle` | disarmed, u = 0 | `Feedforward` / `TwoDof` on [`TwoDof::start`] |
+//! | `Idle` | disarmed, u = 0 | `Hold` on [`TwoDof::hold`]; `Feedforward` / `TwoDof` on [`TwoDof::start`] |
+//! | `Hold` | −K_h (x − x*(0)): balance at the plan's start | `Feedforward` / `TwoDof` on [`TwoDof::start`]; `SafeStop` on a rail or angle limit |
 //! | `Feedforward` | u*(τ) | `Balance` at τ ≥ T; `SafeStop` on a rail or divergence limit |
 //! | `TwoDof` | u*(τ) − K(τ)(x − x*(τ)) | same |
 //! | `Balance` | −K_f (x − x_target) | `SafeStop` on a rail or angle limit |
@@ -18,7 +19,8 @@
 //!
 //! The safe stop is entered when the cart comes within `rail_margin` of the rail end, when the
 //! tracking error ‖x − x*‖ (angles only, wrapped) exceeds `max_tracking_error` while tracking,
-//! when a joint leaves `max_balance_angle` of the target in balance, or on [`TwoDof::stop`].
+//! when a joint leaves `max_balance_angle` of the target in balance (of the start in hold), or
+//! on [`TwoDof::stop`].
 
 use pendulum_model::{CartPendulum, Scheme};
 use pendulum_msgs::{JointState, Plan};
@@ -227,33 +229,67 @@ impl Reference {
 
     /// The reference at plan time `tau` [s], clamped to [0, T]. K is interpolated linearly,
     /// u* as the scheme assumed, x* linearly or (after [`Self::with_model`]) as the scheme
-    /// assumed.
+    /// assumed. Allocates the point; [`Self::at_into`] reuses one.
     pub fn at(&self, tau: f64) -> RefPoint {
+        let mut r = RefPoint {
+            x: vec![0.0; self.n],
+            u: 0.0,
+            k: vec![0.0; self.n],
+        };
+        self.at_into(tau, &mut r);
+        r
+    }
+
+    /// [`Self::at`] into `out` (its vectors resized to 2N+3 if they are not, so a point
+    /// reused from step to step allocates nothing).
+    pub fn at_into(&self, tau: f64, out: &mut RefPoint) {
+        let (t, i, s) = self.locate(tau);
+        let n = self.n;
+        out.x.resize(n, 0.0);
+        out.k.resize(n, 0.0);
+        let (a, b) = (i * n, (i + 1) * n);
+        match &self.cubic {
+            Some((rows, derivs)) => {
+                let scheme = match self.interpolation {
+                    Interpolation::Linear => Scheme::Trapezoidal,
+                    Interpolation::QuadraticMidpoints => Scheme::HermiteSimpson,
+                };
+                scheme.state_into(&self.times, rows, derivs, t, &mut out.x);
+            }
+            None => lerp_into(
+                &self.states[a..a + n],
+                &self.states[b..b + n],
+                s,
+                &mut out.x,
+            ),
+        }
+        lerp_into(&self.gains[a..a + n], &self.gains[b..b + n], s, &mut out.k);
+        out.u = self.input(t, i, s);
+    }
+
+    /// u*(τ) alone [m/s²] (what [`Self::at`] gives as `u`), e.g. at the feedforward lead.
+    pub fn u_at(&self, tau: f64) -> f64 {
+        let (t, i, s) = self.locate(tau);
+        self.input(t, i, s)
+    }
+
+    /// The clamped time t, the interval [i, i+1] of the points containing it and the
+    /// fraction s of the way through it.
+    fn locate(&self, tau: f64) -> (f64, usize, f64) {
         let t = tau.clamp(0.0, self.duration());
         let p = self.times.len();
-        // Interval [i, i+1] containing t.
         let i = match self.times.partition_point(|&x| x <= t) {
             0 => 0,
             j => (j - 1).min(p - 2),
         };
         let (t0, t1) = (self.times[i], self.times[i + 1]);
         let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
-        let n = self.n;
-        let lerp = |v: &[f64], j: usize| v[i * n + j] * (1.0 - s) + v[(i + 1) * n + j] * s;
-        let x = match &self.cubic {
-            Some((rows, derivs)) => {
-                let scheme = match self.interpolation {
-                    Interpolation::Linear => Scheme::Trapezoidal,
-                    Interpolation::QuadraticMidpoints => Scheme::HermiteSimpson,
-                };
-                let mut x = vec![0.0; n];
-                scheme.state_into(&self.times, rows, derivs, t, &mut x);
-                x
-            }
-            None => (0..n).map(|j| lerp(&self.states, j)).collect(),
-        };
-        let k = (0..n).map(|j| lerp(&self.gains, j)).collect();
-        let u = match self.interpolation {
+        (t, i, s)
+    }
+
+    /// u* at t, in interval i at fraction s ([`Self::locate`]), as the scheme assumed.
+    fn input(&self, t: f64, i: usize, s: f64) -> f64 {
+        match self.interpolation {
             Interpolation::Linear => self.inputs[i] * (1.0 - s) + self.inputs[i + 1] * s,
             Interpolation::QuadraticMidpoints => {
                 // The interval of the scheme: points (2m, 2m+1, 2m+2).
@@ -266,8 +302,14 @@ impl Reference {
                     + um * 4.0 * r * (1.0 - r)
                     + ub * r * (2.0 * r - 1.0)
             }
-        };
-        RefPoint { x, u, k }
+        }
+    }
+}
+
+/// `out = a (1 − s) + b s`, element by element.
+fn lerp_into(a: &[f64], b: &[f64], s: f64, out: &mut [f64]) {
+    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+        *o = a * (1.0 - s) + b * s;
     }
 }
 
@@ -276,6 +318,9 @@ impl Reference {
 pub enum Mode {
     /// Outputs off, waiting for a start.
     Idle,
+    /// Constant LQR at the plan's start state x*(0), waiting for a start (a transition from
+    /// an unstable equilibrium begins balanced there).
+    Hold,
     /// Feedforward only: u*(τ).
     Feedforward,
     /// Feedforward plus time-varying LQ feedback.
@@ -287,10 +332,11 @@ pub enum Mode {
 }
 
 impl Mode {
-    /// Lower-case name (`idle`, `feedforward`, `two-dof`, `balance`, `safe-stop`).
+    /// Lower-case name (`idle`, `hold`, `feedforward`, `two-dof`, `balance`, `safe-stop`).
     pub fn name(self) -> &'static str {
         match self {
             Mode::Idle => "idle",
+            Mode::Hold => "hold",
             Mode::Feedforward => "feedforward",
             Mode::TwoDof => "two-dof",
             Mode::Balance => "balance",
@@ -369,10 +415,17 @@ pub struct TwoDof {
     stopped: bool,
     /// Gain of the balance after T, if not the plan's final gain.
     balance_gain: Option<Vec<f64>>,
+    /// Gain of the hold at x*(0) (set by [`TwoDof::hold`]).
+    hold_gain: Vec<f64>,
+    /// The reference at the current plan time (reused from step to step).
+    point: RefPoint,
 }
 
+/// Largest state dimension 2N+3 of a chain (the controller's state lives on the stack).
+const MAX_STATE: usize = 2 * pendulum_model::MAX_LINKS + 3;
+
 fn wrap_pi(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    crate::rem_euclid(a + std::f64::consts::PI, std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl TwoDof {
@@ -392,6 +445,12 @@ impl TwoDof {
             reason: "started idle".into(),
             stopped: false,
             balance_gain: None,
+            hold_gain: Vec::new(),
+            point: RefPoint {
+                x: vec![0.0; 2 * n_links + 3],
+                u: 0.0,
+                k: vec![0.0; 2 * n_links + 3],
+            },
         }
     }
 
@@ -428,10 +487,27 @@ impl TwoDof {
         self.stopped = false;
     }
 
+    /// Balances at the plan's start state x*(0) with `k` (1×(2N+3), u = −k(x − x*(0))) until
+    /// [`Self::start`]. Only from `Idle`, and refused (false) if `k` is not 2N+3 finite
+    /// values.
+    pub fn hold(&mut self, k: Vec<f64>) -> bool {
+        if self.mode != Mode::Idle
+            || k.len() != self.reference.state_dim()
+            || k.iter().any(|v| !v.is_finite())
+        {
+            return false;
+        }
+        self.hold_gain = k;
+        self.last_t = None;
+        self.int_y = 0.0;
+        self.set(Mode::Hold, "holding at the plan's start".into());
+        true
+    }
+
     /// Starts tracking at the next joint state (feedforward only if `feedforward_only`).
-    /// Only from `Idle`; returns whether it started.
+    /// Only from `Idle` or `Hold`; returns whether it started.
     pub fn start(&mut self, feedforward_only: bool) -> bool {
-        if self.mode != Mode::Idle {
+        if !matches!(self.mode, Mode::Idle | Mode::Hold) {
             return false;
         }
         let mode = if feedforward_only {
@@ -459,29 +535,36 @@ impl TwoDof {
         self.set(Mode::Idle, "reset".into());
     }
 
-    fn state_of(&self, js: &JointState) -> Result<Vec<f64>, TwoDofError> {
-        crate::joint_state_vector(js, &self.names).map_err(TwoDofError::BadState)
-    }
-
     /// One step for joint state `js` (its stamp is the time). A bad state is an error and
     /// changes nothing.
     pub fn step(&mut self, js: &JointState) -> Result<TwoDofOutput, TwoDofError> {
-        let q = self.state_of(js)?;
         let n = self.n_links;
+        // x = [joint state, ∫y] (2N+3), on the stack.
+        let mut buf = [0.0; MAX_STATE];
+        let Some(x) = buf.get_mut(..2 * n + 3) else {
+            return Err(TwoDofError::BadState(format!(
+                "a reference of {n} links: at most {}",
+                pendulum_model::MAX_LINKS
+            )));
+        };
+        crate::joint_state_into(js, &self.names, &mut x[..2 * n + 2])
+            .map_err(TwoDofError::BadState)?;
         let t = js.header.stamp.as_secs_f64();
         if matches!(self.mode, Mode::Feedforward | Mode::TwoDof) && self.t0.is_none() {
             self.t0 = Some(t);
         }
         let dt = self.last_t.map_or(0.0, |l| (t - l).clamp(0.0, 0.1));
         self.last_t = Some(t);
-        self.int_y += q[0] * dt;
-        let mut x = q;
-        x.push(self.int_y);
+        self.int_y += x[0] * dt;
+        x[2 * n + 2] = self.int_y;
+        let x = &*x;
         let tau = self.t0.map_or(0.0, |t0| t - t0);
         let lim = self.limits.clone();
 
-        if matches!(self.mode, Mode::Feedforward | Mode::TwoDof | Mode::Balance)
-            && x[0].abs() > lim.rail - lim.rail_margin
+        if matches!(
+            self.mode,
+            Mode::Feedforward | Mode::TwoDof | Mode::Balance | Mode::Hold
+        ) && x[0].abs() > lim.rail - lim.rail_margin
         {
             self.set(
                 Mode::SafeStop,
@@ -503,12 +586,13 @@ impl TwoDof {
         let (u, armed) = match self.mode {
             Mode::Idle => (0.0, false),
             Mode::Feedforward | Mode::TwoDof => {
-                let r = self.reference.at(tau);
+                self.reference.at_into(tau, &mut self.point);
+                let r = &self.point;
                 tracking_error = (1..=n)
                     .map(|i| wrap_pi(x[i] - r.x[i]).abs())
                     .fold(0.0, f64::max);
                 let mut u = if lim.feedforward_lead > 0.0 {
-                    self.reference.at(tau + lim.feedforward_lead).u
+                    self.reference.u_at(tau + lim.feedforward_lead)
                 } else {
                     r.u
                 };
@@ -529,28 +613,44 @@ impl TwoDof {
                             tracking_error, lim.max_tracking_error
                         ),
                     );
-                    (self.brake(&x), true)
+                    (self.brake(x), true)
                 } else {
                     (u.clamp(-lim.u_max, lim.u_max), true)
                 }
             }
-            Mode::Balance => {
-                let target = self.reference.target().to_vec();
+            Mode::Balance | Mode::Hold => {
+                let hold = self.mode == Mode::Hold;
+                if hold {
+                    self.reference.at_into(0.0, &mut self.point);
+                }
+                let target = if hold {
+                    &self.point.x[..]
+                } else {
+                    self.reference.target()
+                };
                 let dev = (1..=n)
                     .map(|i| wrap_pi(x[i] - target[i]).abs())
                     .fold(0.0, f64::max);
                 if dev > lim.max_balance_angle {
                     self.set(
                         Mode::SafeStop,
-                        format!("{:.1} deg from the target in balance", dev.to_degrees()),
+                        format!(
+                            "{:.1} deg from the {} in {}",
+                            dev.to_degrees(),
+                            if hold { "start" } else { "target" },
+                            if hold { "hold" } else { "balance" }
+                        ),
                     );
-                    (self.brake(&x), true)
+                    (self.brake(x), true)
                 } else {
                     let mut u = 0.0;
-                    let k = self
-                        .balance_gain
-                        .as_deref()
-                        .unwrap_or(self.reference.final_gain());
+                    let k = if hold {
+                        &self.hold_gain[..]
+                    } else {
+                        self.balance_gain
+                            .as_deref()
+                            .unwrap_or(self.reference.final_gain())
+                    };
                     for (j, kj) in k.iter().enumerate() {
                         let mut d = x[j] - target[j];
                         if (1..=n).contains(&j) {
@@ -566,7 +666,7 @@ impl TwoDof {
                 if self.stopped {
                     (0.0, false)
                 } else {
-                    (self.brake(&x), true)
+                    (self.brake(x), true)
                 }
             }
         };
@@ -606,9 +706,21 @@ impl TwoDof {
     }
 
     fn brake(&self, x: &[f64]) -> f64 {
-        let v = x[self.n_links + 1];
-        (-v / self.limits.brake_time).clamp(-self.limits.u_max, self.limits.u_max)
+        brake(
+            x[self.n_links + 1],
+            self.limits.brake_time,
+            self.limits.u_max,
+        )
     }
+}
+
+/// The safe stop's braking acceleration [m/s²] for cart velocity `ydot` [m/s]: to rest in
+/// about `brake_time` [s], within ±`u_max`.
+pub fn brake(ydot: f64, brake_time: f64, u_max: f64) -> f64 {
+    if !ydot.is_finite() {
+        return 0.0;
+    }
+    (-ydot / brake_time).clamp(-u_max, u_max)
 }
 
 #[cfg(test)]
@@ -674,6 +786,34 @@ mod tests {
     }
 
     #[test]
+    fn at_into_and_u_at_give_what_at_gives() {
+        let model = CartPendulum::new(
+            &pendulum_model::Rig::from_yaml_str(pendulum_model::rig::builtin::SINGLE).unwrap(),
+        )
+        .unwrap();
+        let quad = reference(Interpolation::QuadraticMidpoints);
+        for r in [
+            reference(Interpolation::Linear),
+            quad.clone(),
+            quad.with_model(&model).unwrap(),
+        ] {
+            // One point reused for every τ, starting from the wrong size.
+            let mut p = RefPoint {
+                x: vec![],
+                u: 0.0,
+                k: vec![7.0; 9],
+            };
+            for j in -3..=110 {
+                let tau = j as f64 * 0.0097;
+                let want = r.at(tau);
+                r.at_into(tau, &mut p);
+                assert_eq!(p, want, "tau {tau}");
+                assert_eq!(r.u_at(tau).to_bits(), want.u.to_bits());
+            }
+        }
+    }
+
+    #[test]
     fn bad_plans_are_rejected() {
         let ok = || {
             (
@@ -730,6 +870,48 @@ mod tests {
         let o = c.step(&js(11.0, 0.0, 0.0, 0.0)).unwrap();
         assert_eq!(o.mode, Mode::Balance);
         assert!(c.reason().contains("plan finished"));
+    }
+
+    /// Hold balances at x*(0) with its own gain (u = −k (x − x*(0)), k = 3 on θ1 only
+    /// here), leaves for tracking on start, and takes only gains of the plan's size.
+    #[test]
+    fn hold_balances_at_the_start_until_started() {
+        let mut c = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        assert!(!c.hold(vec![1.0; 4]), "wrong length");
+        assert!(!c.hold(vec![f64::NAN; 5]), "not finite");
+        assert_eq!(c.mode(), Mode::Idle);
+        assert!(c.hold(vec![0.0, 3.0, 0.0, 0.0, 0.0]));
+        assert!(!c.hold(vec![0.0; 5]), "only from idle");
+        let pi = std::f64::consts::PI;
+        // At the start x*(0) = [0, −π, 0, π, 0] but for θ1 + 0.1 and θ̇1 = π: u = −3 · 0.1,
+        // whatever the time (the plan has not started).
+        for t in [0.0, 5.0, 50.0] {
+            let o = c.step(&js(t, 0.0, -pi + 0.1, 0.0)).unwrap();
+            assert_eq!((o.mode, o.armed, o.plan_time), (Mode::Hold, true, 0.0));
+            assert!((o.u + 0.3).abs() < 1e-12, "{}", o.u);
+        }
+        // 40° off the start: safe stop (the 30° bound of balance).
+        let mut d = TwoDof::new(
+            reference(Interpolation::Linear),
+            TwoDofLimits::for_rig(30.0, 0.5),
+        );
+        d.hold(vec![0.0; 5]);
+        let o = d.step(&js(0.0, 0.0, -pi + 0.7, 0.0)).unwrap();
+        assert_eq!(o.mode, Mode::SafeStop);
+        assert!(
+            d.reason().contains("from the start in hold"),
+            "{}",
+            d.reason()
+        );
+        // Started from hold: the plan time counts from the next state.
+        assert!(c.start(false));
+        let o = c.step(&js(60.0, 0.0, -pi, 0.0)).unwrap();
+        assert_eq!((o.mode, o.plan_time), (Mode::TwoDof, 0.0));
+        let o = c.step(&js(60.5, 0.0, -pi / 2.0, 0.0)).unwrap();
+        assert!((o.plan_time - 0.5).abs() < 1e-9);
     }
 
     #[test]

@@ -21,6 +21,8 @@
 //!   the measured angles and the applied voltage).
 //! * [`config`]: the YAML configuration of the `pendulum-deadbeat` node.
 //! * [`report`]: figures of merit of a recorded scenario (`pendulum-deadbeat-report`).
+//! * [`node`]: the `pendulum-deadbeat` node ([`node::DeadbeatNode`]); with feature `cli`,
+//!   [`cli`](mod@cli), its arguments.
 //!
 //! ## Node `pendulum-deadbeat`
 //!
@@ -29,14 +31,21 @@
 //! | `/<ns>/joint_states` | `sensor_msgs/msg/JointState` (names `arm`, `pendulum`) | sub | one per sample (1 kHz) | reliable, volatile, keep-last 1000 |
 //! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub (sequence numbers only) | 1–2 kHz | same |
 //! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` (motor voltage as PWM duty) | pub | one per joint state | same |
-//! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` (named values: voltage, u, w, arm_setpoint, pendulum_energy, mode, deadbeat_sample) | pub | one per joint state | same |
-//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | every 1000 commands | reliable, volatile, keep-last 10 |
+//! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` (named values, see below) | pub | one per joint state | same |
+//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` (status `/<ns>/deadbeat`: mode, commands, bad states, solves, catches, falls) | pub | 1 Hz of the node clock | reliable, volatile, keep-last 10 |
 //!
-//! `<ns>` defaults to `rotary_pendulum`; see `src/main.rs` for the options.
+//! `<ns>` defaults to `rotary_pendulum`. `deadbeat/signals` carries, in `position`:
+//! `voltage` \[V\] (commanded motor voltage), `u` \[V\] (deadbeat input held), `w` \[V\]
+//! (smoothing element output), `arm_setpoint` \[rad\], `pendulum_energy` [J] (0 upright at
+//! rest), `mode` (0 swing-up, 1 deadbeat episode, 2 deadbeat hold, 3 LQ), `deadbeat_sample` (1
+//! when a deadbeat sample was taken at this step). Its stamp is the joint state's. The arm
+//! set-point schedule (`--setpoint S:RAD,…`) and the run length (`--exit-after S`) count from
+//! the first joint state's stamp. Each command names the sample it answers (from
+//! `rcp/sample`'s stamps, [`pendulum_controller::SampleIndex`]).
 //!
-//! No I/O except reading a config file, no clocks, no threads: time is an
-//! argument. Bad configuration or input gives a [`DeadbeatError`], never a
-//! panic.
+//! No I/O except reading a config file (and, in the report binary, recordings), no clocks, no
+//! threads: time is an argument. Bad configuration or input gives a [`DeadbeatError`], never
+//! a panic.
 //!
 //! ## Choices the paper leaves open (SPEC §4)
 //!
@@ -56,12 +65,17 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod design;
 pub mod expm;
+pub mod node;
 pub mod observer;
 pub mod report;
+#[cfg(feature = "report")]
+pub mod report_cli;
 
 pub use config::DeadbeatConfig;
 pub use controller::{ControlMode, DeadbeatController, StepOutput};

@@ -43,11 +43,14 @@
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, RowVector3, Vector3};
-use pendulum_model::Rig;
+use pendulum_model::{Rig, MAX_LINKS};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{JointState, RcpCommand, RcpSample};
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod ekf;
+pub mod node;
 pub mod rotary;
 
 pub use ekf::{Ekf, EkfConfig};
@@ -100,6 +103,9 @@ pub struct EstimatorConfig {
     /// on the exact model 0.5 / 1 / 2 / 5 / 20 rad/s² give θ rate errors of 0.017 / 0.029 /
     /// 0.048 / 0.092 / 0.23 rad/s in `tests/rates.rs`.
     pub ekf_joint_accel_noise: f64,
+    /// EKF: std of the encoder noise beyond quantisation [counts] (the measurement noise is
+    /// one count's quantisation variance q²/12 plus this squared, q the resolution).
+    pub ekf_extra_counts: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -110,6 +116,7 @@ impl Default for EstimatorConfig {
             filter: FilterKind::Kinematic,
             ekf_accel_noise: 2.0,
             ekf_joint_accel_noise: 1.0,
+            ekf_extra_counts: 0.0,
         }
     }
 }
@@ -207,6 +214,11 @@ impl Estimator {
     /// An estimator for `rig` with channel map `map`.
     pub fn new(rig: &Rig, map: ChannelMap, cfg: &EstimatorConfig) -> Result<Self, EstimatorError> {
         let n = rig.links.len();
+        if n == 0 || n > MAX_LINKS {
+            return Err(EstimatorError::Config(format!(
+                "{n} links: the estimator handles 1..={MAX_LINKS}"
+            )));
+        }
         map.validate(n)?;
         if !(cfg.rate_hz > 0.0 && cfg.rate_hz <= 2000.0) {
             return Err(EstimatorError::Config(format!(
@@ -237,6 +249,7 @@ impl Estimator {
                 EkfConfig {
                     accel_noise: cfg.ekf_accel_noise,
                     joint_accel_noise: cfg.ekf_joint_accel_noise,
+                    extra_counts: cfg.ekf_extra_counts,
                     ..EkfConfig::new(ts)
                 },
             )?),
@@ -271,24 +284,24 @@ impl Estimator {
         &self.names
     }
 
-    fn channels(&self) -> Vec<usize> {
-        std::iter::once(self.map.cart_encoder)
-            .chain(self.map.link_encoders.iter().copied())
-            .collect()
+    /// Measured (quantised, unfiltered) positions of a sample into `p`: [y m, θ1 rad, …],
+    /// given the unwrapped counts.
+    fn positions_into(&self, p: &mut [f64]) {
+        p[0] = self.map.cart_zero_m + self.unwrapped[0] as f64 / self.counts_per_metre;
+        for (i, (&c, p)) in self.unwrapped[1..].iter().zip(&mut p[1..]).enumerate() {
+            *p = self.map.link_zero_rad[i]
+                + c as f64 * std::f64::consts::TAU / self.counts_per_rev[i];
+        }
     }
 
-    /// Measured (quantised, unfiltered) positions of a sample: [y m, θ1 rad, …], given the
-    /// unwrapped counts.
-    fn positions(&self) -> Vec<f64> {
-        let mut p = Vec::with_capacity(self.unwrapped.len());
-        p.push(self.map.cart_zero_m + self.unwrapped[0] as f64 / self.counts_per_metre);
-        for (i, &c) in self.unwrapped[1..].iter().enumerate() {
-            p.push(
-                self.map.link_zero_rad[i]
-                    + c as f64 * std::f64::consts::TAU / self.counts_per_rev[i],
-            );
-        }
-        p
+    /// Whether the filter is driven by the applied commands (the EKF).
+    pub fn uses_commands(&self) -> bool {
+        self.ekf.is_some()
+    }
+
+    /// Whether command `sequence` has been recorded (0, "none yet", always counts as known).
+    pub fn knows_command(&self, sequence: u32) -> bool {
+        sequence == 0 || self.commands.iter().any(|(q, _)| *q == sequence)
     }
 
     /// Records a command sent to the unit, so that the model-based filter knows the
@@ -327,10 +340,19 @@ impl Estimator {
 
     /// One sample in, one joint state out (header copied from the sample).
     pub fn step(&mut self, sample: &RcpSample) -> JointState {
-        let chans = self.channels();
-        let counts: Vec<i32> = chans.iter().map(|&c| sample.encoder[c]).collect();
-        unwrap_counts(&mut self.unwrapped, self.last_counts.as_deref(), &counts);
-        self.last_counts = Some(counts);
+        // The joints' counters, cart first (the channel map is validated for the rig).
+        let k = self.unwrapped.len();
+        let mut counts = [0i32; MAX_LINKS + 1];
+        counts[0] = sample.encoder[self.map.cart_encoder];
+        for (c, &ch) in counts[1..k].iter_mut().zip(&self.map.link_encoders) {
+            *c = sample.encoder[ch];
+        }
+        let counts = &counts[..k];
+        unwrap_counts(&mut self.unwrapped, self.last_counts.as_deref(), counts);
+        match &mut self.last_counts {
+            Some(l) => l.copy_from_slice(counts),
+            None => self.last_counts = Some(counts.to_vec()),
+        }
         let steps = periods_since(
             self.last_unit_time_us,
             sample.unit_time_us,
@@ -339,22 +361,21 @@ impl Estimator {
             &mut self.bridged_periods,
         );
         self.last_unit_time_us = Some(sample.unit_time_us);
-        let z = self.positions();
+        let mut z = [0.0; MAX_LINKS + 1];
+        let z = &mut z[..k];
+        self.positions_into(z);
+        let z = &*z;
         let u = self.acting_acceleration();
         self.acting_command = sample.last_command_sequence;
         let (position, velocity) = match &mut self.ekf {
             Some(ekf) => {
-                let est = ekf.update(&z, u, steps);
-                let k = z.len();
-                (
-                    est.rows(0, k).iter().copied().collect(),
-                    est.rows(k, k).iter().copied().collect(),
-                )
+                let est = ekf.update(z, u, steps).as_slice();
+                (est[..k].to_vec(), est[k..2 * k].to_vec())
             }
             None => {
-                let mut position = Vec::with_capacity(z.len());
-                let mut velocity = Vec::with_capacity(z.len());
-                for (obs, &zi) in self.observers.iter_mut().zip(&z) {
+                let mut position = Vec::with_capacity(k);
+                let mut velocity = Vec::with_capacity(k);
+                for (obs, &zi) in self.observers.iter_mut().zip(z) {
                     let (p, v) = obs.update(zi, steps);
                     position.push(p);
                     velocity.push(v);

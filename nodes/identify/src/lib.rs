@@ -17,19 +17,53 @@
 //!   error fused recursively with forgetting), for the `pendulum-friction-monitor` node.
 //! * [`excite`]: excitation signals (windowed multisine of the cart position within the rail,
 //!   velocity and acceleration limits) for the `pendulum-exciter` node.
+//! * [`node`]: the `pendulum-exciter` ([`node::ExciterNode`]) and `pendulum-friction-monitor`
+//!   ([`node::FrictionMonitorNode`]) nodes; with feature `cli`, [`cli`](mod@cli), their
+//!   arguments.
 //!
 //! Pure library: no I/O, clocks or threads; time is an argument; progress goes to a callback.
+//!
+//! ## Node `pendulum-exciter`
+//!
+//! Answers every sample with one armed command, the cart acceleration of the chosen signal:
+//! `hold` (u = 0: the cart held still by the ideal drive while released links swing freely)
+//! or `multisine` (time from the samples' `unit_time_us`, evaluated at the middle of the
+//! interval the command is applied over).
+//!
+//! | topic | type | direction | rate | QoS |
+//! |---|---|---|---|---|
+//! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub | 1–2 kHz | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | pub | one per sample | same |
+//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | 1 Hz | reliable, volatile, keep-last 10 |
+//!
+//! ## Node `pendulum-friction-monitor`
+//!
+//! Feeds each sample, with the acceleration of the command it reports applied
+//! (`last_command_sequence`; a sample waits until that command is known, and is given up
+//! after 200 waiting), to the [`FrictionTracker`], and publishes the estimate after every
+//! window: a `DiagnosticArray` stamped with the sample's header, status `pendulum_identify:
+//! friction`, hardware id `rig:<name>`, message `c = [...] N m s/rad`, values `windows`,
+//! `samples_used`, `samples_dropped`, `window_rms_rad`, `c<i>`, `c<i>_std_error`.
+//!
+//! | topic | type | direction | rate | QoS |
+//! |---|---|---|---|---|
+//! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub | 1–2 kHz | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | sub | one per sample | same |
+//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | the estimate once per window (default 0.5 s of samples); the node's status at 1 Hz | reliable, volatile, keep-last 10 |
 
 #![warn(missing_docs)]
 // The numerical kernels (dual numbers, Cholesky, mass matrix, RK4) index several arrays with
 // the same link index; iterator forms of those loops read worse than the formulas.
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod combos;
 pub mod data;
 pub mod dual;
 pub mod excite;
 pub mod fit;
+pub mod node;
 pub mod track;
 pub mod validate;
 

@@ -31,8 +31,40 @@ use std::str::FromStr;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::ad::{Dual2, Scalar};
+use crate::ad::{Dual, Dual2, Scalar};
 use crate::rig::{LinkParams, Rig, MAX_LINKS};
+
+/// Evaluates `$e` with `$N` a constant equal to the link count `$n` (1..=[`MAX_LINKS`]; any
+/// other count is taken as [`MAX_LINKS`], callers validate it): the fixed-size dispatch of
+/// the dynamics.
+macro_rules! by_links {
+    ($n:expr, $N:ident => $e:expr) => {
+        match $n {
+            1 => {
+                const $N: usize = 1;
+                $e
+            }
+            2 => {
+                const $N: usize = 2;
+                $e
+            }
+            3 => {
+                const $N: usize = 3;
+                $e
+            }
+            4 => {
+                const $N: usize = 4;
+                $e
+            }
+            _ => {
+                const $N: usize = 5;
+                $e
+            }
+        }
+    };
+}
+// `by_links!` lists every link count.
+const _: () = assert!(MAX_LINKS == 5);
 
 /// Errors of the model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -295,6 +327,18 @@ pub struct AccelDerivatives {
     pub hess: [[[f64; LOCAL_VARS]; LOCAL_VARS]; MAX_LINKS],
 }
 
+/// θ̈ and its exact first derivatives at one point, from [`CartPendulum::accel_gradient`]:
+/// the value and gradient parts of [`AccelDerivatives`] (the same numbers, to the bit).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelGradient {
+    /// Number of links N.
+    pub n: usize,
+    /// θ̈_i [rad/s^2], i < N.
+    pub accel: [f64; MAX_LINKS],
+    /// `grad[i][a] = ∂θ̈_i/∂w_a`, `w = [θ_1..θ_N, θ̇_1..θ̇_N, u]`.
+    pub grad: [[f64; LOCAL_VARS]; MAX_LINKS],
+}
+
 impl CartPendulum {
     /// Builds the model of a (validated) rig.
     pub fn new(rig: &Rig) -> Result<Self, ModelError> {
@@ -400,16 +444,45 @@ impl CartPendulum {
         2 * self.n + 2
     }
 
-    /// Absolute angles, their sines/cosines and absolute rates.
-    fn absolute<S: Scalar>(
-        &self,
-        theta: &[S],
-        theta_dot: &[S],
-    ) -> ([S; MAX_LINKS], [S; MAX_LINKS], [S; MAX_LINKS]) {
+    /// Forward kinematics: the points of the chain at cart position `y` \[m\] and relative
+    /// angles `theta` \[rad\] (length N), in the plane of motion as `[along the rail, up]`
+    /// \[m\] from the rail centre at the pivot height (the coordinates of the crate doc).
+    /// N + 1 points: the pivot of link 1 (on the cart), the pivots of links 2..N, and the top
+    /// of link N (its `length` from its pivot). The one place the geometry of the chain is
+    /// written; the TF publisher and the URDF tests use it.
+    pub fn joint_points(&self, y: f64, theta: &[f64]) -> Result<Vec<[f64; 2]>, ModelError> {
+        if theta.len() != self.n {
+            return Err(ModelError::WrongLength {
+                what: "theta",
+                expected: self.n,
+                got: theta.len(),
+            });
+        }
+        let mut p = [y, 0.0];
+        let mut phi = 0.0;
+        let mut out = Vec::with_capacity(self.n + 1);
+        out.push(p);
+        for (link, t) in self.links.iter().zip(theta) {
+            phi += t;
+            p = [
+                p[0] + link.length * phi.sin(),
+                p[1] + link.length * phi.cos(),
+            ];
+            out.push(p);
+        }
+        Ok(out)
+    }
+
+    /// Absolute angles' sines and cosines and the absolute rates φ̇ of an N-link chain.
+    #[inline]
+    fn absolute<S: Scalar, const N: usize>(
+        theta: &[S; N],
+        theta_dot: &[S; N],
+    ) -> ([S; N], [S; N], [S; N]) {
         let z = S::cst(0.0);
-        let (mut s, mut co, mut pd) = ([z; MAX_LINKS], [z; MAX_LINKS], [z; MAX_LINKS]);
+        let (mut s, mut co, mut pd) = ([z; N], [z; N], [z; N]);
         let (mut phi, mut phid) = (z, z);
-        for i in 0..self.n {
+        for i in 0..N {
             phi += theta[i];
             phid += theta_dot[i];
             s[i] = phi.sin();
@@ -419,19 +492,16 @@ impl CartPendulum {
         (s, co, pd)
     }
 
-    /// Relative-coordinate mass matrix M_θ = Sᵀ M(φ) S from sin/cos φ.
-    fn mass_theta<S: Scalar>(
-        &self,
-        s: &[S; MAX_LINKS],
-        co: &[S; MAX_LINKS],
-    ) -> [[S; MAX_LINKS]; MAX_LINKS] {
-        let n = self.n;
+    /// Relative-coordinate mass matrix M_θ = Sᵀ M(φ) S from sin/cos φ (N = the model's link
+    /// count).
+    #[inline]
+    fn mass_theta<S: Scalar, const N: usize>(&self, s: &[S; N], co: &[S; N]) -> [[S; N]; N] {
         let z = S::cst(0.0);
         // r[j][k] = Σ_{l≥k} M_jl ; M_jl = a_jl cos(φ_j − φ_l)
-        let mut r = [[z; MAX_LINKS]; MAX_LINKS];
-        for j in 0..n {
+        let mut r = [[z; N]; N];
+        for j in 0..N {
             let mut acc = z;
-            for l in (0..n).rev() {
+            for l in (0..N).rev() {
                 if l == j {
                     acc += S::cst(self.a[j][l]);
                 } else {
@@ -440,10 +510,10 @@ impl CartPendulum {
                 r[j][l] = acc;
             }
         }
-        let mut m = [[z; MAX_LINKS]; MAX_LINKS];
-        for k in 0..n {
+        let mut m = [[z; N]; N];
+        for k in 0..N {
             let mut acc = z;
-            for i in (0..n).rev() {
+            for i in (0..N).rev() {
                 acc += r[i][k];
                 m[i][k] = acc;
             }
@@ -451,35 +521,58 @@ impl CartPendulum {
         m
     }
 
-    /// Core of the dynamics in any [`Scalar`]; slices must have length N (checked by
-    /// callers). Returns false if the mass matrix is not numerically positive definite
-    /// (only possible for non-finite input); `out` is then NaN.
+    /// Core of the dynamics in any [`Scalar`], dispatched to the model's link count as a
+    /// constant (fixed-size arrays, loops the compiler unrolls, no bounds checks); slices
+    /// must have length N (checked by callers). Returns false if the mass matrix is not
+    /// numerically positive definite (only possible for non-finite input); `out` is then NaN.
     fn accel_core<S: Scalar>(&self, theta: &[S], theta_dot: &[S], u: S, out: &mut [S]) -> bool {
-        let n = self.n;
+        by_links!(self.n, N => self.accel_n::<S, N>(theta, theta_dot, u, out))
+    }
+
+    /// [`Self::accel_core`] for N links; false (and `out` untouched) if a slice is shorter.
+    fn accel_n<S: Scalar, const N: usize>(
+        &self,
+        theta: &[S],
+        theta_dot: &[S],
+        u: S,
+        out: &mut [S],
+    ) -> bool {
+        let (Some(theta), Some(theta_dot), Some(out)) = (
+            theta.first_chunk::<N>(),
+            theta_dot.first_chunk::<N>(),
+            out.first_chunk_mut::<N>(),
+        ) else {
+            return false;
+        };
         let z = S::cst(0.0);
-        let (s, co, pd) = self.absolute(theta, theta_dot);
+        let (s, co, pd) = Self::absolute(theta, theta_dot);
         let mut m = self.mass_theta(&s, &co);
+        // φ̇_k², once per link (the same value in every row below).
+        let mut pd2 = [z; N];
+        for k in 0..N {
+            pd2[k] = pd[k] * pd[k];
+        }
         // absolute-coordinate generalized forces f_j
-        let mut f = [z; MAX_LINKS];
-        for j in 0..n {
+        let mut f = [z; N];
+        for j in 0..N {
             let mut h = z;
-            for k in 0..n {
+            for k in 0..N {
                 if k != j {
                     // sin(φ_j − φ_k)
-                    h += (s[j] * co[k] - co[j] * s[k]) * (pd[k] * pd[k]) * self.a[j][k];
+                    h += (s[j] * co[k] - co[j] * s[k]) * pd2[k] * self.a[j][k];
                 }
             }
             f[j] = (s[j] * self.gravity - co[j] * u) * self.b[j] - h;
         }
         // rhs_i = Σ_{j≥i} f_j − c_i θ̇_i
-        let mut rhs = [z; MAX_LINKS];
+        let mut rhs = [z; N];
         let mut acc = z;
-        for i in (0..n).rev() {
+        for i in (0..N).rev() {
             acc += f[i];
             rhs[i] = acc - theta_dot[i] * self.c[i];
         }
-        let ok = cholesky_solve(&mut m, &mut rhs, n);
-        for i in 0..n {
+        let ok = cholesky_solve_n(&mut m, &mut rhs);
+        for i in 0..N {
             out[i] = if ok { rhs[i] } else { S::cst(f64::NAN) };
         }
         ok
@@ -489,10 +582,16 @@ impl CartPendulum {
     /// angles θ \[rad\] (length N): the matrix multiplying θ̈ in the equations of motion.
     pub fn mass_matrix(&self, theta: &[f64]) -> Result<DMatrix<f64>, ModelError> {
         self.check_len("theta", theta.len(), self.n)?;
-        let zero = [0.0; MAX_LINKS];
-        let (s, co, _) = self.absolute(theta, &zero[..self.n]);
+        Ok(by_links!(self.n, N => self.mass_matrix_n::<N>(theta)))
+    }
+
+    fn mass_matrix_n<const N: usize>(&self, theta: &[f64]) -> DMatrix<f64> {
+        let Some(theta) = theta.first_chunk::<N>() else {
+            return DMatrix::from_element(self.n, self.n, f64::NAN);
+        };
+        let (s, co, _) = Self::absolute(theta, &[0.0; N]);
         let m = self.mass_theta(&s, &co);
-        Ok(DMatrix::from_fn(self.n, self.n, |i, j| m[i][j]))
+        DMatrix::from_fn(N, N, |i, j| m[i][j])
     }
 
     /// Joint accelerations θ̈ in any [`Scalar`] (e.g. [`crate::ad::Dual2`] for exact
@@ -569,8 +668,98 @@ impl CartPendulum {
         r
     }
 
+    /// Exact θ̈ with its first derivatives (forward-mode AD, [`crate::ad::Dual`]) with respect
+    /// to `w = [θ_1..θ_N, θ̇_1..θ̇_N, u]`: what [`Self::accel_derivatives`] gives without the
+    /// Hessians, at a fraction of the work (2N+1 instead of (2N+1)² operations per
+    /// arithmetic operation). Units: θ \[rad\], θ̇ [rad/s], u [m/s^2].
+    pub fn accel_gradient(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> Result<AccelGradient, ModelError> {
+        self.check_len("theta", theta.len(), self.n)?;
+        self.check_len("theta_dot", theta_dot.len(), self.n)?;
+        Ok(by_links!(self.n, N => self.accel_gradient_n::<N>(theta, theta_dot, u)))
+    }
+
+    /// [`Self::accel_gradient`] without the u column (`grad[i][2N]` is 0, the other entries
+    /// the same to the bit): what a Jacobian in the state alone (A, not B) needs, with one
+    /// seed fewer.
+    pub fn accel_state_gradient(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> Result<AccelGradient, ModelError> {
+        self.check_len("theta", theta.len(), self.n)?;
+        self.check_len("theta_dot", theta_dot.len(), self.n)?;
+        Ok(by_links!(self.n, N => self.accel_state_gradient_n::<N>(theta, theta_dot, u)))
+    }
+
+    fn accel_gradient_n<const N: usize>(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> AccelGradient {
+        // D = 2N + 1 seeds; `[(); 2 * N + 1]` is not expressible on stable, hence the match.
+        match N {
+            1 => self.accel_gradient_d::<N, 3>(theta, theta_dot, u),
+            2 => self.accel_gradient_d::<N, 5>(theta, theta_dot, u),
+            3 => self.accel_gradient_d::<N, 7>(theta, theta_dot, u),
+            4 => self.accel_gradient_d::<N, 9>(theta, theta_dot, u),
+            _ => self.accel_gradient_d::<N, 11>(theta, theta_dot, u),
+        }
+    }
+
+    fn accel_state_gradient_n<const N: usize>(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> AccelGradient {
+        // D = 2N seeds (u is a constant).
+        match N {
+            1 => self.accel_gradient_d::<N, 2>(theta, theta_dot, u),
+            2 => self.accel_gradient_d::<N, 4>(theta, theta_dot, u),
+            3 => self.accel_gradient_d::<N, 6>(theta, theta_dot, u),
+            4 => self.accel_gradient_d::<N, 8>(theta, theta_dot, u),
+            _ => self.accel_gradient_d::<N, 10>(theta, theta_dot, u),
+        }
+    }
+
+    /// θ̈ in `Dual<D>` seeded on θ, θ̇ and (if D > 2N) u.
+    fn accel_gradient_d<const N: usize, const D: usize>(
+        &self,
+        theta: &[f64],
+        theta_dot: &[f64],
+        u: f64,
+    ) -> AccelGradient {
+        let zero = Dual::<D>::cst(0.0);
+        let mut th = [zero; N];
+        let mut thd = [zero; N];
+        for i in 0..N {
+            th[i] = Dual::var(theta[i], i);
+            thd[i] = Dual::var(theta_dot[i], N + i);
+        }
+        let ud = Dual::var(u, 2 * N);
+        let mut out = [zero; N];
+        self.accel_n::<Dual<D>, N>(&th, &thd, ud, &mut out);
+        let mut r = AccelGradient {
+            n: N,
+            accel: [0.0; MAX_LINKS],
+            grad: [[0.0; LOCAL_VARS]; MAX_LINKS],
+        };
+        for (i, o) in out.iter().enumerate() {
+            r.accel[i] = o.v;
+            r.grad[i][..D].copy_from_slice(&o.g);
+        }
+        r
+    }
+
     /// Exact Jacobians of [`Self::derivative`] at an arbitrary state x (length 2N+3) and
-    /// input u [m/s^2], from [`Self::accel_derivatives`]: A = ∂ẋ/∂x ((2N+3)×(2N+3)),
+    /// input u [m/s^2], from [`Self::accel_gradient`]: A = ∂ẋ/∂x ((2N+3)×(2N+3)),
     /// B = ∂ẋ/∂u ((2N+3)×1). Same shapes and meaning as [`Self::jacobian_fd`].
     pub fn jacobian(
         &self,
@@ -581,7 +770,7 @@ impl CartPendulum {
         self.check_len("x", x.len(), d)?;
         let n = self.n;
         let ad =
-            self.accel_derivatives(&x.as_slice()[1..n + 1], &x.as_slice()[n + 2..2 * n + 2], u)?;
+            self.accel_gradient(&x.as_slice()[1..n + 1], &x.as_slice()[n + 2..2 * n + 2], u)?;
         let mut a = DMatrix::zeros(d, d);
         let mut b = DMatrix::zeros(d, 1);
         for i in 0..=n {
@@ -633,13 +822,23 @@ impl CartPendulum {
         let d = self.state_dim();
         self.check_len("x", x.len(), d)?;
         self.check_len("out", out.len(), d)?;
-        let n = self.n;
-        let (pos, vel) = x.split_at(n + 1);
-        out[..n + 1].copy_from_slice(&vel[..n + 1]);
-        out[n + 1] = u;
-        self.accel_core(&pos[1..], &vel[1..n + 1], u, &mut out[n + 2..2 * n + 2]);
-        out[2 * n + 2] = x[0];
+        by_links!(self.n, N => self.derivative_n::<N>(x, u, out));
         Ok(())
+    }
+
+    /// [`Self::derivative_into`] for N links (slices of length 2N+3, checked by the caller;
+    /// shorter ones are left alone).
+    #[inline]
+    pub(crate) fn derivative_n<const N: usize>(&self, x: &[f64], u: f64, out: &mut [f64]) {
+        if x.len() < 2 * N + 3 || out.len() < 2 * N + 3 {
+            return;
+        }
+        for i in 0..=N {
+            out[i] = x[N + 1 + i];
+        }
+        out[N + 1] = u;
+        self.accel_n::<f64, N>(&x[1..N + 1], &x[N + 2..2 * N + 2], u, &mut out[N + 2..]);
+        out[2 * N + 2] = x[0];
     }
 
     /// ẋ as a new vector; see [`Self::derivative_into`]. A state of the wrong
@@ -667,15 +866,22 @@ impl CartPendulum {
         if x.len() != self.state_dim() {
             return f64::NAN;
         }
-        let n = self.n;
-        let xs = x.as_slice();
-        let (s, co, pd) = self.absolute(&xs[1..n + 1], &xs[n + 2..2 * n + 2]);
-        let yd = xs[n + 1];
+        by_links!(self.n, N => self.energy_n::<N>(x.as_slice()))
+    }
+
+    fn energy_n<const N: usize>(&self, xs: &[f64]) -> f64 {
+        let (Some(theta), Some(theta_dot)) =
+            (xs[1..].first_chunk::<N>(), xs[N + 2..].first_chunk::<N>())
+        else {
+            return f64::NAN;
+        };
+        let (s, co, pd) = Self::absolute(theta, theta_dot);
+        let yd = xs[N + 1];
         let mut e = 0.0;
         let mut mass = 0.0;
-        for i in 0..n {
+        for i in 0..N {
             mass += self.links[i].mass;
-            for j in 0..n {
+            for j in 0..N {
                 e += 0.5 * self.a[i][j] * (co[i] * co[j] + s[i] * s[j]) * pd[i] * pd[j];
             }
             e += yd * self.b[i] * co[i] * pd[i] + self.gravity * self.b[i] * co[i];
@@ -779,13 +985,39 @@ impl CartPendulum {
 
 /// In-place Cholesky solve of the leading n×n block of `m` (symmetric, lower triangle
 /// used; overwritten by its factor L) for `rhs` (overwritten by the solution); false if the
-/// block is not positive definite. Generic over the AD scalar, as the mass matrix is.
+/// block is not positive definite or n > [`MAX_LINKS`]. Generic over the AD scalar, as the
+/// mass matrix is. The work is [`cholesky_solve_n`] on a copy of the block.
 pub fn cholesky_solve<S: Scalar>(
     m: &mut [[S; MAX_LINKS]; MAX_LINKS],
     rhs: &mut [S; MAX_LINKS],
     n: usize,
 ) -> bool {
-    for j in 0..n {
+    fn block<S: Scalar, const N: usize>(
+        m: &mut [[S; MAX_LINKS]; MAX_LINKS],
+        rhs: &mut [S; MAX_LINKS],
+    ) -> bool {
+        let mut mb: [[S; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| m[i][j]));
+        let mut rb: [S; N] = std::array::from_fn(|i| rhs[i]);
+        let ok = cholesky_solve_n(&mut mb, &mut rb);
+        for i in 0..N {
+            m[i][..N].copy_from_slice(&mb[i]);
+        }
+        rhs[..N].copy_from_slice(&rb);
+        ok
+    }
+    match n {
+        0 => true,
+        1..=MAX_LINKS => by_links!(n, N => block::<S, N>(m, rhs)),
+        _ => false,
+    }
+}
+
+/// In-place Cholesky solve of the N×N matrix `m` (symmetric, lower triangle used;
+/// overwritten by its factor L) for `rhs` (overwritten by the solution); false if `m` is
+/// not numerically positive definite.
+#[inline]
+pub fn cholesky_solve_n<S: Scalar, const N: usize>(m: &mut [[S; N]; N], rhs: &mut [S; N]) -> bool {
+    for j in 0..N {
         let mut d = m[j][j];
         for &v in &m[j][..j] {
             d -= v * v;
@@ -795,7 +1027,7 @@ pub fn cholesky_solve<S: Scalar>(
         }
         let d = d.sqrt();
         m[j][j] = d;
-        for i in j + 1..n {
+        for i in j + 1..N {
             let mut v = m[i][j];
             let (top, bottom) = m.split_at(i);
             for (a, b) in bottom[0][..j].iter().zip(&top[j][..j]) {
@@ -805,7 +1037,7 @@ pub fn cholesky_solve<S: Scalar>(
         }
     }
     // forward: L z = rhs
-    for i in 0..n {
+    for i in 0..N {
         let mut v = rhs[i];
         for k in 0..i {
             v -= m[i][k] * rhs[k];
@@ -813,9 +1045,9 @@ pub fn cholesky_solve<S: Scalar>(
         rhs[i] = v / m[i][i];
     }
     // back: Lᵀ x = z
-    for i in (0..n).rev() {
+    for i in (0..N).rev() {
         let mut v = rhs[i];
-        for k in i + 1..n {
+        for k in i + 1..N {
             v -= m[k][i] * rhs[k];
         }
         rhs[i] = v / m[i][i];

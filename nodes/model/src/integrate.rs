@@ -48,23 +48,59 @@ pub fn rk4_step_into(
             got: if x.len() != d { x.len() } else { out.len() },
         });
     }
+    // The link count N and the state dimension D = 2N+3 as constants: fixed-size stages.
+    match model.n_links() {
+        1 => rk4_fixed::<1, 5>(model, x, u, dt, ws, out),
+        2 => rk4_fixed::<2, 7>(model, x, u, dt, ws, out),
+        3 => rk4_fixed::<3, 9>(model, x, u, dt, ws, out),
+        4 => rk4_fixed::<4, 11>(model, x, u, dt, ws, out),
+        _ => rk4_fixed::<5, 13>(model, x, u, dt, ws, out),
+    }
+}
+
+/// [`rk4_step_into`] for N links at state dimension D = 2N+3 (every length checked equal to
+/// it by the caller).
+#[inline]
+fn rk4_fixed<const N: usize, const D: usize>(
+    model: &CartPendulum,
+    x: &[f64],
+    u: f64,
+    dt: f64,
+    ws: &mut Rk4Workspace,
+    out: &mut [f64],
+) -> Result<(), ModelError> {
     let [k1, k2, k3, k4] = &mut ws.k;
-    let tmp = &mut ws.tmp;
-    model.derivative_into(x, u, k1)?;
-    for i in 0..d {
-        tmp[i] = x[i] + 0.5 * dt * k1[i];
-    }
-    model.derivative_into(tmp, u, k2)?;
-    for i in 0..d {
-        tmp[i] = x[i] + 0.5 * dt * k2[i];
-    }
-    model.derivative_into(tmp, u, k3)?;
-    for i in 0..d {
-        tmp[i] = x[i] + dt * k3[i];
-    }
-    model.derivative_into(tmp, u, k4)?;
-    for i in 0..d {
-        out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    let (Some(x), Some(out), Some(k1), Some(k2), Some(k3), Some(k4), Some(tmp)) = (
+        x.first_chunk::<D>(),
+        out.first_chunk_mut::<D>(),
+        k1.first_chunk_mut::<D>(),
+        k2.first_chunk_mut::<D>(),
+        k3.first_chunk_mut::<D>(),
+        k4.first_chunk_mut::<D>(),
+        ws.tmp.first_chunk_mut::<D>(),
+    ) else {
+        return Err(ModelError::WrongLength {
+            what: "Rk4Workspace",
+            expected: D,
+            got: ws.tmp.len(),
+        });
+    };
+    // Stage state x + c·dt·k.
+    let stage = |tmp: &mut [f64; D], c: f64, k: &[f64; D]| {
+        for i in 0..D {
+            tmp[i] = x[i] + c * k[i];
+        }
+    };
+    model.derivative_n::<N>(x, u, k1);
+    stage(tmp, 0.5 * dt, k1);
+    model.derivative_n::<N>(tmp, u, k2);
+    stage(tmp, 0.5 * dt, k2);
+    model.derivative_n::<N>(tmp, u, k3);
+    stage(tmp, dt, k3);
+    model.derivative_n::<N>(tmp, u, k4);
+    let w = dt / 6.0;
+    for i in 0..D {
+        out[i] = x[i] + w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
     Ok(())
 }

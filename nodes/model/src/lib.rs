@@ -31,8 +31,9 @@
 //!   and embedded in [`rig::builtin`].
 //! * [`chain`]: [`chain::CartPendulum`] dynamics, energy, equilibria,
 //!   analytic and finite-difference linearisation.
-//! * [`ad`]: the [`Scalar`] trait the dynamics are written in, and second-order
-//!   forward-mode dual numbers ([`Dual2`]) for exact Jacobians and Hessians.
+//! * [`ad`]: the [`Scalar`] trait the dynamics are written in, first-order forward-mode
+//!   dual numbers ([`Dual`]) for exact Jacobians and second-order ones ([`Dual2`]) for
+//!   Hessians.
 //! * [`integrate`]: fixed-step RK4 and adaptive Dormand–Prince 5(4).
 //! * [`interp`]: a collocation plan between its points, as its scheme interpolates it.
 //! * [`mod@lqr`]: continuous algebraic Riccati equation and LQR gain.
@@ -50,8 +51,10 @@ pub mod lqr;
 pub mod rig;
 pub mod rotary;
 
-pub use ad::{Dual2, Scalar};
-pub use chain::{AccelDerivatives, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS};
+pub use ad::{Dual, Dual2, Scalar};
+pub use chain::{
+    AccelDerivatives, AccelGradient, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS,
+};
 pub use integrate::{
     dopri5, dopri5_at, rk4_step, rk4_step_fn, rk4_step_into, Dopri5Options, Dopri5Output,
     Dopri5Stats, IntegrateError, Rk4Workspace,

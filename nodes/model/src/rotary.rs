@@ -293,6 +293,20 @@ impl RotaryPendulum {
         &self.rig
     }
 
+    /// Forward kinematics at arm angle `theta` and pendulum angle `alpha` \[rad\] (the
+    /// coordinates of the module doc): the pendulum pivot (end of the arm) and the pendulum's
+    /// far end, as `[x, y, z]` \[m\] in the base frame (origin on the motor axis at the arm's
+    /// height, z up, θ = 0 along x). The one place this geometry is written.
+    pub fn points(&self, theta: f64, alpha: f64) -> [[f64; 3]; 2] {
+        let (st, ct) = theta.sin_cos();
+        let (sa, ca) = alpha.sin_cos();
+        let (lr, lp) = (self.rig.arm.length, self.rig.pendulum.length);
+        let pivot = [lr * ct, lr * st, 0.0];
+        // L_r e_r + L_p sin α e_t + L_p cos α e_z.
+        let end = [pivot[0] - lp * sa * st, pivot[1] + lp * sa * ct, lp * ca];
+        [pivot, end]
+    }
+
     /// Ĵ_p, pendulum inertia about its pivot [kg m²].
     pub fn pendulum_pivot_inertia(&self) -> f64 {
         self.jp

@@ -114,3 +114,34 @@ fn accel_hessian_matches_differences_of_exact_gradient() {
         }
     }
 }
+
+#[test]
+fn first_order_gradient_is_the_gradient_of_the_second_order_evaluation() {
+    // The first-order dual (`accel_gradient`, what `jacobian` uses, and
+    // `accel_state_gradient` without u) repeats the first-order part of `Dual2`'s arithmetic
+    // operation for operation: the same numbers to the bit.
+    let mut rng = Rng::new(5);
+    for m in models() {
+        let n = m.n_links();
+        for _ in 0..50 {
+            let (x, u) = random_state(&m, &mut rng);
+            let (th, thd) = (&x.as_slice()[1..n + 1], &x.as_slice()[n + 2..2 * n + 2]);
+            let g = m.accel_gradient(th, thd, u).unwrap();
+            let d = m.accel_derivatives(th, thd, u).unwrap();
+            let s = m.accel_state_gradient(th, thd, u).unwrap();
+            assert_eq!(g.n, n);
+            for i in 0..n {
+                assert_eq!(g.accel[i].to_bits(), d.accel[i].to_bits());
+                assert_eq!(s.accel[i].to_bits(), d.accel[i].to_bits());
+                for a in 0..2 * n + 1 {
+                    assert_eq!(g.grad[i][a].to_bits(), d.grad[i][a].to_bits(), "N={n}");
+                }
+                for a in 0..2 * n {
+                    assert_eq!(s.grad[i][a].to_bits(), d.grad[i][a].to_bits(), "N={n}");
+                }
+                assert_eq!(s.grad[i][2 * n], 0.0);
+            }
+        }
+        assert!(m.accel_gradient(&[0.0; 6], &[0.0; 6], 0.0).is_err());
+    }
+}

@@ -6,7 +6,7 @@ use pendulum_msgs::{Header, Plan as PlanMsg};
 use serde::{Deserialize, Serialize};
 
 use crate::collocation::Scheme;
-use crate::planner::{plan, MeshRound, PlanError, PlanRequest, Solution, StartReport};
+use crate::planner::{plan_checked, MeshRound, PlanError, PlanRequest, Solution, StartReport};
 use crate::sqp::SqpStatus;
 use crate::tvlqr::{tvlqr, Gains, LqWeights};
 use crate::verify::{
@@ -109,6 +109,28 @@ impl PlanFile {
         self.verification.as_ref().is_some_and(|v| v.accurate)
             || self.closed_loop.as_ref().is_some_and(|c| c.accurate)
     }
+
+    /// The accuracy in words: `verified` (with the meshes it took), `INACCURATE` (converged,
+    /// but neither re-simulation check passed on the finest mesh reached), or `not
+    /// converged`.
+    pub fn accuracy(&self) -> String {
+        let meshes = self
+            .mesh
+            .iter()
+            .map(|m| m.intervals.to_string())
+            .collect::<Vec<_>>()
+            .join("->");
+        if !self.status.converged() {
+            "not converged".into()
+        } else if self.verified() {
+            format!("verified by re-simulation (mesh {meshes})")
+        } else {
+            format!(
+                "INACCURATE: neither re-simulation check passed (mesh {meshes}, {} accuracy rounds allowed)",
+                self.request.accuracy_rounds
+            )
+        }
+    }
 }
 
 /// FNV-1a 64-bit hash of bytes, as 16 hex digits (not cryptographic: a cache key); the same
@@ -130,8 +152,10 @@ pub fn cache_key(rig_text: &str, req: &PlanRequest, weights: &LqWeights) -> Stri
     fnv1a_hex(s.as_bytes())
 }
 
-/// Plans, verifies and computes the gains. `rig_text` is the rig file's text (hashed
-/// into the plan); `rig` its parsed form.
+/// Plans, verifies and computes the gains, refining the mesh while the plan converges but
+/// its re-simulation check fails ([`PlanRequest::accuracy_rounds`]; a plan still not verified
+/// after them is returned with [`PlanFile::verified`] false, and [`PlanFile::accuracy`] says
+/// so). `rig_text` is the rig file's text (hashed into the plan); `rig` its parsed form.
 pub fn make_plan(
     rig_text: &str,
     rig: &Rig,
@@ -140,7 +164,10 @@ pub fn make_plan(
     weights: &LqWeights,
 ) -> Result<PlanFile, PlanError> {
     let model = CartPendulum::new(rig)?;
-    let sol = plan(&model, req)?;
+    let mut accept = |sol: &Solution| {
+        finish_plan(rig_text, rig, req, vopts, weights, sol.clone()).is_ok_and(|p| p.verified())
+    };
+    let sol = plan_checked(&model, req, &mut accept)?;
     finish_plan(rig_text, rig, req, vopts, weights, sol)
 }
 
@@ -247,7 +274,11 @@ pub fn to_msg(p: &PlanFile, header: Header) -> PlanMsg {
         scheme: p.scheme.to_string(),
         input_weight: p.request.r_weight,
         intervals: p.request.intervals as u32,
-        status: p.status.to_string(),
+        status: if p.status.converged() && !p.verified() {
+            format!("{}, {}", p.status, p.accuracy())
+        } else {
+            p.status.to_string()
+        },
         usable: p.usable(),
         duration: p.duration,
         state_dim: nx as u32,

@@ -98,6 +98,11 @@ pub struct PlanRequest {
     /// Bound on every joint rate |θ̇_i| [rad/s] (None: free).
     #[serde(default)]
     pub max_joint_rate: Option<f64>,
+    /// Accuracy rounds: most extra refinements of a converged plan that its caller's check
+    /// (the re-simulation of [`crate::plan::make_plan`]) rejects, each with the tolerance
+    /// tightened to a tenth of the mesh's largest local error (0: no such rounds).
+    #[serde(default = "default_accuracy_rounds")]
+    pub accuracy_rounds: usize,
     /// Step acceptance of the SQP line search (filter by default).
     #[serde(default)]
     pub globalisation: Globalisation,
@@ -125,6 +130,10 @@ fn default_max_refinements() -> usize {
 }
 fn default_max_intervals() -> usize {
     600
+}
+/// Rounds of [`PlanRequest::accuracy_rounds`] by default.
+fn default_accuracy_rounds() -> usize {
+    4
 }
 
 impl PlanRequest {
@@ -154,6 +163,7 @@ impl PlanRequest {
             max_intervals: default_max_intervals(),
             max_joint_rate: None,
             globalisation: Globalisation::default(),
+            accuracy_rounds: default_accuracy_rounds(),
         }
     }
 }
@@ -514,6 +524,19 @@ fn solve_homotopy(
 
 /// Plans the transition `req` on `model` with the strategy of the module docs.
 pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanError> {
+    plan_checked(model, req, &mut |_| true)
+}
+
+/// [`plan`], and while `accept` rejects the converged solution (e.g. its re-simulation
+/// fails), up to [`PlanRequest::accuracy_rounds`] further mesh refinements, each cutting the
+/// intervals whose local error exceeds a tenth of the largest (within
+/// [`PlanRequest::max_intervals`]). Returns the last solution that converged; `accept` sees
+/// every converged one.
+pub fn plan_checked(
+    model: &CartPendulum,
+    req: &PlanRequest,
+    accept: &mut dyn FnMut(&Solution) -> bool,
+) -> Result<Solution, PlanError> {
     let n = model.n_links();
     let from = Equilibrium::parse_for(&req.from, n)?;
     let to = Equilibrium::parse_for(&req.to, n)?;
@@ -664,13 +687,55 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
     let mut errors = local_errors(&final_tr, &final_res.z);
     let mut mesh = vec![mesh_round(&final_tr, &final_res, &errors)];
     let mut round = 0;
-    while req.mesh_tolerance > 0.0
-        && round < req.max_refinements
-        && final_res.status.converged()
-        && errors.iter().fold(0.0, |a: f64, &b| a.max(b)) > req.mesh_tolerance
-    {
-        round += 1;
-        let fr = refine_mesh(final_tr.fractions(), &errors, req.mesh_tolerance);
+    let mut accuracy_round = 0;
+    let chosen = {
+        let s = &starts[idx];
+        format!(
+            "lowest coarse-grid cost of {} starts: directions {:?}, T guess {} s, perturbation {} (coarse T = {:.4} s, cost {:.5})",
+            starts.len(),
+            s.directions,
+            s.t_guess,
+            s.perturbation,
+            s.duration,
+            s.objective
+        )
+    };
+    let finish =
+        |tr: &Transcription, res: &SqpResult, errors: &[f64], mesh: &[MeshRound], it, qp| {
+            let mut sol = solution_from(tr, res, it, qp, chosen.clone(), starts.clone());
+            sol.max_local_error = max_finite(errors);
+            sol.mesh = mesh.to_vec();
+            sol
+        };
+    loop {
+        if !final_res.status.converged() {
+            break;
+        }
+        let worst = errors.iter().fold(0.0, |a: f64, &b| a.max(b));
+        let tol = if req.mesh_tolerance > 0.0
+            && round < req.max_refinements
+            && worst > req.mesh_tolerance
+        {
+            round += 1;
+            req.mesh_tolerance
+        } else if accuracy_round < req.accuracy_rounds
+            && worst.is_finite()
+            && worst > 0.0
+            && !accept(&finish(
+                &final_tr,
+                &final_res,
+                &errors,
+                &mesh,
+                total_iter,
+                (qp_iter, eqp_iter),
+            ))
+        {
+            accuracy_round += 1;
+            worst / 10.0
+        } else {
+            break;
+        };
+        let fr = refine_mesh(final_tr.fractions(), &errors, tol);
         if fr.len() > req.max_intervals {
             break;
         }
@@ -702,27 +767,14 @@ pub fn plan(model: &CartPendulum, req: &PlanRequest) -> Result<Solution, PlanErr
         }
         (final_tr, final_res, errors) = (tr, res, e);
     }
-    let s = &starts[idx];
-    let chosen = format!(
-        "lowest coarse-grid cost of {} starts: directions {:?}, T guess {} s, perturbation {} (coarse T = {:.4} s, cost {:.5})",
-        starts.len(),
-        s.directions,
-        s.t_guess,
-        s.perturbation,
-        s.duration,
-        s.objective
-    );
-    let mut sol = solution_from(
+    Ok(finish(
         &final_tr,
         &final_res,
+        &errors,
+        &mesh,
         total_iter,
         (qp_iter, eqp_iter),
-        chosen,
-        starts,
-    );
-    sol.max_local_error = max_finite(&errors);
-    sol.mesh = mesh;
-    Ok(sol)
+    ))
 }
 
 fn mesh_round(tr: &Transcription, res: &SqpResult, errors: &[f64]) -> MeshRound {

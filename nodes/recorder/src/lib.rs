@@ -1,5 +1,6 @@
-//! MCAP recordings of the pendulum topics, as ROS 2 tools read them (SPEC §8), and the tools
-//! to check and repair them. Pure: no DDS, time is passed in.
+//! MCAP recordings of the pendulum topics, as ROS 2 tools read them (SPEC §8), the recorder
+//! node that makes them, and the tools to check and repair them. No DDS, no clock: time is
+//! passed in, and the node writes to the sink it is given.
 //!
 //! What a recording holds:
 //!
@@ -8,35 +9,74 @@
 //!   encoding `ros2msg`, data the full `.msg` text with dependencies
 //!   ([`RosMessage::schema_text`](pendulum_msgs::RosMessage::schema_text)).
 //! - One channel per topic: message encoding `cdr`, metadata `offered_qos_profiles` (the
-//!   rosbag2 YAML of the publisher's QoS).
+//!   rosbag2 YAML of the publishers' QoS, [`pendulum_runtime::Qos::offered_qos_yaml`]).
 //! - Messages: CDR with its 4-byte encapsulation header, exactly as on the wire. `log_time` is
-//!   the wall-clock receive time [ns since the Unix epoch]; `publish_time` the header stamp
-//!   [ns] for stamped types, else the log time; `sequence` the DDS writer's sequence number of
-//!   the sample (truncated to 32 bits), so that samples lost between publisher and recorder show
-//!   as gaps ([`GapTracker`]).
-//! - Metadata records: `run` (scenario, rig, command line, … as given to the recorder) at the
-//!   start, `recording` (per-topic message, gap and duplicate counts) at the end.
+//!   the receive time on the recorder's clock [ns] (ROS time, i.e. since the Unix epoch, on
+//!   DDS; simulation time in lockstep); `publish_time` the header stamp [ns] for stamped
+//!   types, else the log time; `sequence` the DDS writer's sequence number of the sample
+//!   (truncated to 32 bits), so that samples lost between publisher and recorder show as gaps
+//!   ([`GapTracker`]) — or, for messages handed over in process, where nothing is lost, the
+//!   message's number on its topic (1, 2, 3, …).
+//! - Metadata records: `run` (scenario, rig, command line, namespace, start time … as given
+//!   to the recorder) at the start, `recording` (per-topic message, gap, duplicate and
+//!   publisher counts, duration, stop reason) at the end.
 //! - zstd-compressed chunks, each closed at most [`FLUSH_PERIOD_NS`] of log time after it
 //!   opened, so that a killed recorder loses at most that much; [`recover`] turns such a
 //!   cut-off file into a finished, indexed one.
 //!
-//! Modules: [`writer`] ([`BagWriter`]), [`gaps`] ([`GapTracker`]), [`read`] ([`read_bag`],
-//! [`Bag`]), [`recover`](mod@recover) ([`recover()`]), [`scan`] (the linear record reader both
-//! use, which stops cleanly at the first truncated or corrupt record).
+//! Modules: [`writer`] ([`BagWriter`], [`Sink`]), [`node`] ([`RecorderNode`]), [`gaps`]
+//! ([`GapTracker`]), [`read`] ([`read_bag`], [`Bag`]), [`recover`](mod@recover)
+//! ([`recover()`]), [`scan`] (the linear record reader both use, which stops cleanly at the
+//! first truncated or corrupt record); with feature `cli`, [`cli`](mod@cli) (the recorder's
+//! arguments; it opens the output file).
+//!
+//! ## Node `pendulum-recorder`
+//!
+//! Subscribes to every topic of the node set under `/<ns>/` (default `cart_pendulum`), each
+//! with the QoS its publishers offer but a keep-last depth of at least
+//! [`node::RECORDER_DEPTH`] (2 s of a 2 kHz stream: a starved recorder loses nothing its
+//! publishers still hold); it publishes only its own `/diagnostics`. The channels' metadata
+//! carry the publishers' QoS (the table).
+//!
+//! | topic | type | rate | QoS |
+//! |---|---|---|---|
+//! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | 1–2 kHz | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | one per sample | same |
+//! | `/<ns>/joint_states` | `sensor_msgs/msg/JointState` | one per sample | same |
+//! | `/<ns>/sim/true_state` | `sensor_msgs/msg/JointState` | one per sample (simulator only) | same |
+//! | `/clock` | `rosgraph_msgs/msg/Clock` | one per tick (lockstep simulator only) | reliable, volatile, keep-last 1000 |
+//! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | 1 Hz per node | same |
+//! | `/<ns>/plan` | `pendulum_msgs/msg/Plan` | per plan | reliable, transient-local, keep-last 1 |
+//! | `/<ns>/controller/status` | `pendulum_msgs/msg/ControllerStatus` | one per command | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/controller/command` | `std_msgs/msg/String` | operator | reliable, volatile, keep-last 10 |
+//! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` | one per command (rotary) | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/robot_description` | `std_msgs/msg/String` | once (`pendulum-tf`) | reliable, transient-local, keep-last 1 |
+//! | `/tf` | `tf2_msgs/msg/TFMessage` | 100 Hz per tree (`pendulum-tf`) | reliable, volatile, keep-last 1000 |
+//!
+//! Each message is written as it arrives; a chunk that messages wait in is finished
+//! [`FLUSH_PERIOD_NS`] after the last flush, also when no more come. On SIGINT/SIGTERM (or
+//! `--duration`) the node writes the `recording` metadata record, finishes and syncs the
+//! file and prints the per-topic counts (`N messages, G gaps (M missing), D duplicates, P
+//! publishers`). A write error ends the recording (exit code 1); what was flushed stays in the
+//! file. The node is not a loop node: it runs at normal priority.
 
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod gaps;
+pub mod node;
 pub mod read;
 pub mod recover;
 pub mod scan;
 pub mod writer;
 
 pub use gaps::{GapStats, GapTracker};
+pub use node::RecorderNode;
 pub use read::{read_bag, Bag, BagChannel, BagMessage};
 pub use recover::{recover, RecoverReport};
 pub use scan::{ScanEnd, StopReason};
-pub use writer::{BagWriter, ChannelId, FLUSH_PERIOD_NS};
+pub use writer::{BagWriter, ChannelId, Sink, FLUSH_PERIOD_NS};
 
 /// MCAP header profile of every recording (rosbags refuses anything else).
 pub const PROFILE: &str = "ros2";

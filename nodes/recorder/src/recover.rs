@@ -65,6 +65,13 @@ impl fmt::Display for RecoverReport {
         for (topic, n) in &self.messages {
             writeln!(f, "    {topic}: {n}")?;
         }
+        for c in &self.end.skipped {
+            writeln!(
+                f,
+                "  LOST: the chunk at byte {} ({} bytes) is damaged and was skipped: {}",
+                c.offset, c.bytes, c.detail
+            )?;
+        }
         if self.orphan_messages > 0 {
             writeln!(
                 f,
@@ -459,6 +466,32 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_flipped_byte_loses_its_chunk_and_keeps_every_other() {
+        let (bytes, msgs, checkpoints) = synthetic_bag();
+        // The third flushed chunk (a chunk record, then its message indexes): a byte three
+        // quarters into its body, in the compressed records; its framing stays intact.
+        let start = checkpoints[2].0 as usize;
+        assert_eq!(bytes[start], mcap::records::op::CHUNK);
+        let len = u64::from_le_bytes(bytes[start + 1..start + 9].try_into().unwrap()) as usize;
+        let mut b = bytes.clone();
+        b[start + 9 + len * 3 / 4] ^= 0x01;
+        let (report, out) = recover_bytes(&b).unwrap();
+        assert_eq!(report.end.reason, StopReason::Complete, "{report}");
+        assert_eq!(report.end.skipped.len(), 1, "{report}");
+        assert!(report.to_string().contains("LOST: the chunk at byte"));
+        let got = strict_read(&out);
+        // Every message but the 40 of that chunk, in order.
+        let (lost_from, lost_to) = (checkpoints[2].1, checkpoints[3].1);
+        let want: Vec<Msg> = msgs[..lost_from]
+            .iter()
+            .chain(&msgs[lost_to..])
+            .cloned()
+            .collect();
+        assert_eq!(got.len(), want.len());
+        assert!(got == want, "all other chunks kept whole");
     }
 
     #[test]

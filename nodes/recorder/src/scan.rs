@@ -4,7 +4,10 @@
 //! Records are read one at a time (memory bounded by the largest record, about one chunk);
 //! each record's length is checked against what is left of the file before it is read. A
 //! chunk is decoded whole, its CRC checked, before any of its records is handed on, so a
-//! damaged chunk contributes nothing: what the visitor sees is every record of every complete
+//! damaged chunk contributes nothing. A chunk whose record framing (opcode and length) is
+//! intact but whose contents are damaged (a bad CRC, bad compressed data) is skipped and
+//! listed in [`ScanEnd::skipped`], and reading goes on with the next record; damage that
+//! breaks the framing stops the reading. What the visitor sees is every record of every good
 //! chunk up to the stopping point, in file order. Index records are skipped; reading ends at
 //! the `DataEnd` record (the summary section after it repeats what was read).
 
@@ -134,6 +137,19 @@ pub struct ScanEnd {
     pub chunks: u64,
     /// Why reading stopped.
     pub reason: StopReason,
+    /// Chunks skipped because their contents were damaged (framing intact), in file order.
+    pub skipped: Vec<SkippedChunk>,
+}
+
+/// A damaged chunk that was skipped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SkippedChunk {
+    /// Offset of the chunk record in the file [bytes].
+    pub offset: u64,
+    /// Length of the record [bytes].
+    pub bytes: u64,
+    /// What was wrong with it.
+    pub detail: String,
 }
 
 /// A linear reader positioned after the magic and header record.
@@ -322,6 +338,7 @@ impl<R: Read> Scanner<R> {
         mut visit: impl FnMut(Record<'static>) -> Result<(), BagError>,
     ) -> Result<ScanEnd, BagError> {
         let mut chunks = 0u64;
+        let mut skipped = Vec::new();
         let reason = loop {
             let offset = self.pos;
             if offset >= self.file_bytes {
@@ -345,10 +362,13 @@ impl<R: Read> Scanner<R> {
                             visit(r)?;
                         }
                     }
-                    Err(detail) => {
-                        self.pos = offset;
-                        break corrupt(detail);
-                    }
+                    // The record's length was plausible and it was read whole: the next
+                    // record starts after it.
+                    Err(detail) => skipped.push(SkippedChunk {
+                        offset,
+                        bytes: self.pos - offset,
+                        detail,
+                    }),
                 },
                 op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::ATTACHMENT => {
                     match mcap::parse_record(opcode, &body) {
@@ -383,6 +403,7 @@ impl<R: Read> Scanner<R> {
             file_bytes: self.file_bytes,
             chunks,
             reason,
+            skipped,
         })
     }
 }

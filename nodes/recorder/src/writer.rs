@@ -19,6 +19,32 @@ pub type ChannelId = u16;
 /// killed recorder loses at most about this much.
 pub const FLUSH_PERIOD_NS: u64 = 100_000_000;
 
+/// Where a recording goes: a seekable byte sink (MCAP seeks back only in `finish`) that can be
+/// made durable. The recorder binary opens a file and hands it over; tests use memory.
+pub trait Sink: Write + Seek {
+    /// Makes everything written so far durable (flush, then fsync for a file).
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl Sink for File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_all()
+    }
+}
+
+impl Sink for BufWriter<File> {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.flush()?;
+        self.get_ref().sync_all()
+    }
+}
+
+impl Sink for std::io::Cursor<Vec<u8>> {
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone)]
 struct ChannelInfo {
     topic: String,
@@ -39,6 +65,8 @@ pub struct BagWriter<W: Write + Seek> {
     channels: BTreeMap<ChannelId, ChannelInfo>,
     last_flush_ns: Option<u64>,
     flush_period_ns: u64,
+    /// Messages written since the last flush.
+    unflushed: u64,
     failed: bool,
 }
 
@@ -69,6 +97,7 @@ impl<W: Write + Seek> BagWriter<W> {
             channels: BTreeMap::new(),
             last_flush_ns: None,
             flush_period_ns: FLUSH_PERIOD_NS,
+            unflushed: 0,
             failed: false,
         })
     }
@@ -111,7 +140,7 @@ impl<W: Write + Seek> BagWriter<W> {
     }
 
     /// Adds the channel `topic` of type `T`, with `qos_yaml` (the rosbag2
-    /// `offered_qos_profiles` YAML, e.g. from `pendulum_ros::qos::offered_qos_yaml`) as its
+    /// `offered_qos_profiles` YAML, e.g. from `pendulum_runtime::Qos::offered_qos_yaml`) as its
     /// metadata, and flushes so that the definition is on disk. The schema of `T` is written
     /// once however many topics use it.
     pub fn add_topic<T: RosMessage>(
@@ -183,6 +212,7 @@ impl<W: Write + Seek> BagWriter<W> {
         if let Some(c) = self.channels.get_mut(&channel) {
             c.messages += 1;
         }
+        self.unflushed += 1;
         self.flush_if_due(log_time_ns)?;
         Ok(())
     }
@@ -227,7 +257,25 @@ impl<W: Write + Seek> BagWriter<W> {
 
     /// Finishes the open chunk (if any) and flushes the output.
     pub fn flush(&mut self) -> Result<(), BagError> {
-        self.with_writer("flush", |w| w.flush())
+        self.with_writer("flush", |w| w.flush())?;
+        self.unflushed = 0;
+        Ok(())
+    }
+
+    /// The flush period [ns].
+    pub fn flush_period_ns(&self) -> u64 {
+        self.flush_period_ns
+    }
+
+    /// Log time [ns] of the last flush by [`flush_if_due`](Self::flush_if_due) (the first
+    /// call only starts the clock), if any.
+    pub fn last_flush_ns(&self) -> Option<u64> {
+        self.last_flush_ns
+    }
+
+    /// Messages written since the last flush (what a kill now would lose).
+    pub fn unflushed_messages(&self) -> u64 {
+        self.unflushed
     }
 
     /// Writes a metadata record `name` with `values` (this finishes the open chunk).
@@ -243,7 +291,9 @@ impl<W: Write + Seek> BagWriter<W> {
         self.with_writer(&format!("write metadata {name}"), |w| {
             w.write_metadata(&m)?;
             w.flush()
-        })
+        })?;
+        self.unflushed = 0;
+        Ok(())
     }
 
     /// Messages written to `channel` so far.

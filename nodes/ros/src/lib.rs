@@ -11,19 +11,27 @@
 //! - [`shutdown`]: SIGINT/SIGTERM as a flag.
 
 use std::net::Ipv4Addr;
-use std::time::{Duration, Instant};
 
 use pendulum_msgs::RosMessage;
 use ros2_client::{dds::rustdds, Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
-pub use ros2_client::{MessageInfo, Publisher, QosProfile, Subscription};
+pub use ros2_client::{MessageInfo, QosProfile, Subscription};
 
-pub mod args;
+pub mod cli;
+pub mod clock;
+pub mod exec;
+pub mod logging;
+pub mod params;
+pub mod publisher;
 pub mod qos;
+pub mod rosout;
 pub mod shutdown;
-pub mod topics;
+/// Topic names (from the runtime: node libraries name their ports with them).
+pub use pendulum_runtime::topics;
 
 /// The mio 1 types to poll subscriptions with (`Subscription` is a `mio1::event::Source`).
 pub use rustdds::mio1;
+
+pub use publisher::Publisher;
 
 /// Errors of the ROS plumbing.
 #[derive(Debug, thiserror::Error)]
@@ -108,6 +116,9 @@ impl RosEnv {
 /// A ROS 2 node with its spinner on a background thread.
 pub struct RosNode {
     node: Node,
+    node_name: NodeName,
+    /// The node's `/rosout` writer (none if DDS refused it; the node runs without).
+    _rosout: Option<std::sync::Arc<rosout::NodeRosout>>,
     /// Keeps the DDS participant alive as long as the node.
     _context: Context,
 }
@@ -124,10 +135,17 @@ fn split_name(full: &str) -> Result<(String, String), RosError> {
 }
 
 impl RosNode {
-    /// Creates node `name` (e.g. `/cart_pendulum/estimator` or `estimator`) and starts its
-    /// spinner.
+    /// Creates node `name` (e.g. `/cart_pendulum/estimator` or `estimator`) on a DDS
+    /// participant of its own, and starts its spinner.
     pub fn new(name: &str, env: &RosEnv) -> Result<Self, RosError> {
         let context = env.context()?;
+        Self::in_context(name, &context)
+    }
+
+    /// Creates node `name` on the participant of `context` (several nodes of one process
+    /// share it) and starts its spinner.
+    pub fn in_context(name: &str, context: &Context) -> Result<Self, RosError> {
+        let context = context.clone();
         let (ns, base) = split_name(name)?;
         let node_name = NodeName::new(&ns, &base).map_err(|e| RosError::BadName {
             name: name.into(),
@@ -135,7 +153,7 @@ impl RosNode {
         })?;
         let mut node = context
             .new_node(
-                node_name,
+                node_name.clone(),
                 NodeOptions::new()
                     .enable_rosout(false)
                     .start_parameter_services(false),
@@ -144,6 +162,11 @@ impl RosNode {
                 what: format!("node {name}"),
                 reason: format!("{e:?}"),
             })?;
+        // ros2-client's own rosout writer is off (enable_rosout(false)): its QoS keeps only
+        // the last record; ours has rcl's (see rosout).
+        let rosout = rosout::attach(&mut node, &node_name.fully_qualified_name())
+            .map_err(|e| log::warn!("{name}: no /rosout: {e}"))
+            .ok();
         let spinner = node.spinner().map_err(|e| RosError::Dds {
             what: "spinner".into(),
             reason: e.to_string(),
@@ -159,6 +182,8 @@ impl RosNode {
             })?;
         Ok(RosNode {
             node,
+            node_name,
+            _rosout: rosout,
             _context: context,
         })
     }
@@ -182,19 +207,54 @@ impl RosNode {
             })
     }
 
-    /// A publisher of `T` on `topic` with `qos`.
+    /// A publisher of `T` on `topic` with `qos`. Its send window holds
+    /// [`qos::WRITER_WINDOW`] unacknowledged samples (see [`publisher`] for why), and a
+    /// sample that does not fit is dropped and counted, never waited for beyond `qos`'s
+    /// blocking time.
     pub fn publisher<T: RosMessage>(
         &mut self,
         topic: &str,
         qos: &QosProfile,
     ) -> Result<Publisher<T>, RosError> {
-        let t = self.topic::<T>(topic, qos)?;
-        self.node
+        let (ns, base) = split_name(topic)?;
+        let name = Name::new(&ns, &base).map_err(|e| RosError::BadName {
+            name: topic.into(),
+            reason: format!("{e:?}"),
+        })?;
+        // The topic is made here rather than by ros2-client so that it carries the
+        // writer's resource limits, which ros2-client's QosProfile cannot express; the
+        // writer inherits them from its topic.
+        let def = T::DEF;
+        let dds_qos: rustdds::QosPolicies = qos.into();
+        let dds_qos = rustdds::QosPolicyBuilder::new()
+            .resource_limits(rustdds::policy::ResourceLimits {
+                max_samples: qos::WRITER_WINDOW,
+                max_instances: 1,
+                max_samples_per_instance: qos::WRITER_WINDOW,
+            })
+            .build()
+            .modify_by(&dds_qos);
+        let t = self
+            ._context
+            .domain_participant()
+            .create_topic(
+                name.to_dds_name("rt", &self.node_name, ""),
+                MessageTypeName::new(def.package, def.name).dds_msg_type(),
+                &dds_qos,
+                rustdds::TopicKind::NoKey,
+            )
+            .map_err(|e| RosError::Dds {
+                what: format!("topic {topic}"),
+                reason: e.to_string(),
+            })?;
+        let inner = self
+            .node
             .create_publisher(&t, Some(qos.clone()))
             .map_err(|e| RosError::Dds {
                 what: format!("publisher on {topic}"),
                 reason: e.to_string(),
-            })
+            })?;
+        Ok(Publisher::new(inner, topic))
     }
 
     /// A subscription to `T` on `topic` with `qos`.
@@ -216,100 +276,6 @@ impl RosNode {
     pub fn node(&self) -> &Node {
         &self.node
     }
-
-    /// Waits until `publisher` has at least `n` matched subscriptions, or `timeout` passes,
-    /// or `stop()` says so. Returns the count reached.
-    pub fn wait_for_subscribers<T: serde::Serialize>(
-        &self,
-        publisher: &Publisher<T>,
-        n: usize,
-        timeout: Duration,
-        stop: impl Fn() -> bool,
-    ) -> usize {
-        let end = Instant::now() + timeout;
-        loop {
-            let c = publisher.get_subscription_count(&self.node);
-            if c >= n || Instant::now() >= end || stop() {
-                return c;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-
-    /// Waits until `subscription` has at least `n` matched publishers (see
-    /// [`wait_for_subscribers`](Self::wait_for_subscribers)).
-    pub fn wait_for_publishers<T>(
-        &self,
-        subscription: &Subscription<T>,
-        n: usize,
-        timeout: Duration,
-        stop: impl Fn() -> bool,
-    ) -> usize
-    where
-        T: 'static,
-    {
-        let end = Instant::now() + timeout;
-        loop {
-            let c = subscription.get_publisher_count(&self.node);
-            if c >= n || Instant::now() >= end || stop() {
-                return c;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-/// Receives `subscription` on its own thread, named `name`, so that each message's arrival
-/// time is taken when it arrives (not when a busy or sleeping main loop gets to it): `setup`
-/// runs first on the thread (e.g. timer slack), then `deliver(message, arrival)` for every
-/// message until it returns `false` or `stop` is requested. An undecodable message is
-/// reported with `who` and skipped.
-pub fn spawn_receiver<T, S, D>(
-    name: &str,
-    who: &'static str,
-    mut subscription: Subscription<T>,
-    stop: shutdown::Shutdown,
-    setup: S,
-    mut deliver: D,
-) -> std::io::Result<std::thread::JoinHandle<std::io::Result<()>>>
-where
-    T: RosMessage,
-    S: FnOnce() + Send + 'static,
-    D: FnMut(T, Instant) -> bool + Send + 'static,
-{
-    use mio1::{Events, Interest, Poll, Token};
-    std::thread::Builder::new()
-        .name(name.to_string())
-        .spawn(move || {
-            setup();
-            let mut poll = Poll::new()?;
-            poll.registry()
-                .register(&mut subscription, Token(0), Interest::READABLE)?;
-            let mut events = Events::with_capacity(8);
-            while !stop.requested() {
-                if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(100))) {
-                    if e.kind() == std::io::ErrorKind::Interrupted {
-                        continue;
-                    }
-                    return Err(e);
-                }
-                loop {
-                    match subscription.take() {
-                        Ok(Some((m, _))) => {
-                            if !deliver(m, Instant::now()) {
-                                return Ok(());
-                            }
-                        }
-                        Ok(None) => break,
-                        Err(e) => {
-                            eprintln!("{who}: undecodable message: {e}");
-                            break;
-                        }
-                    }
-                }
-            }
-            Ok(())
-        })
 }
 
 #[cfg(test)]

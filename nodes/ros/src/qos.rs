@@ -1,92 +1,57 @@
 //! The QoS profiles of the node set, set explicitly (ros2-client's defaults differ from
-//! rclcpp's), and their rosbag2 `offered_qos_profiles` form for MCAP channel metadata.
+//! rclcpp's), mapped to RustDDS (their rosbag2 form is
+//! `pendulum_runtime::Qos::offered_qos_yaml`).
 
 use std::time::Duration;
 
-use ros2_client::qos::{Durability, History, Liveliness, Reliability, WhenFull};
+use pendulum_runtime::Qos;
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::QosProfile;
 
-/// Depth of the 1–2 kHz streams (`rcp/sample`, `rcp/command`, `joint_states`): 1 s at 1 kHz.
-/// Reliable keep-last 1 drops overwritten samples under load (SPEC §7); this bounds the
-/// loss to a reader that is a whole second behind.
-pub const STREAM_DEPTH: usize = 1000;
+pub use pendulum_runtime::qos::STREAM_DEPTH;
 
-/// The 1–2 kHz streams: reliable, volatile, keep-last [`STREAM_DEPTH`]. A full send window
-/// makes `publish` wait at most 5 ms (one missed tick at most, never a stalled loop).
+/// The RustDDS profile of a named [`Qos`]: reliable writers do not wait when their send
+/// window is full ([`crate::publisher`]), except latched ones, which wait up to 100 ms (they
+/// publish rarely and outside any loop).
+pub fn profile(q: Qos) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(if !q.reliable {
+            Reliability::BestEffort
+        } else if q.transient_local {
+            Reliability::Reliable {
+                when_full: WhenFull::Wait(Duration::from_millis(100)),
+            }
+        } else {
+            Reliability::Reliable {
+                when_full: WhenFull::Fail,
+            }
+        })
+        .durability(if q.transient_local {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        })
+        .history(History::KeepLast { depth: q.depth })
+}
+
+/// Send window of every writer the nodes create [samples]: how many unacknowledged samples
+/// a reliable writer keeps before a publish is dropped. It covers the 52 s a dead RustDDS
+/// reader stays matched (its participant lease) at up to 2.5 kHz; see [`crate::publisher`].
+pub const WRITER_WINDOW: i32 = 131_072;
+
+/// The 1–2 kHz streams ([`Qos::STREAM`]).
 pub fn stream() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::Wait(Duration::from_millis(5)),
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast {
-            depth: STREAM_DEPTH,
-        })
+    profile(Qos::STREAM)
 }
 
-/// `/clock` and `/diagnostics`: reliable, volatile, keep-last 10 (rclcpp's default profile).
+/// `/clock`, `/diagnostics`, operator commands ([`Qos::DEFAULT`]).
 pub fn default_profile() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::Wait(Duration::from_millis(5)),
-        })
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
+    profile(Qos::DEFAULT)
 }
 
-/// Latched state, e.g. `/<ns>/plan`: reliable, transient-local, keep-last 1 — a subscriber that
-/// joins late still gets the last sample.
+/// Latched state, e.g. `/<ns>/plan` ([`Qos::LATCHED`]).
 pub fn latched() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability(Reliability::Reliable {
-            when_full: WhenFull::Wait(Duration::from_millis(100)),
-        })
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast { depth: 1 })
-}
-
-fn duration_yaml(name: &str, d: Option<Duration>) -> String {
-    // rosbag2 writes "infinite" as the largest values (Humble's form).
-    let (sec, nsec) = match d {
-        None => (2_147_483_647u64, 4_294_967_295u64),
-        Some(d) => (d.as_secs(), d.subsec_nanos() as u64),
-    };
-    format!("  {name}:\n    sec: {sec}\n    nsec: {nsec}\n")
-}
-
-/// The rosbag2 `offered_qos_profiles` YAML of one publisher with `qos`, in the integer enum
-/// form (Humble reads only that, Jazzy reads both). rmw enums: history 1 keep-last, 2
-/// keep-all; reliability 1 reliable, 2 best effort; durability 1 transient local, 2 volatile;
-/// liveliness 1 automatic, 3 manual by topic.
-pub fn offered_qos_yaml(qos: &QosProfile) -> String {
-    let (history, depth) = match qos.history {
-        History::KeepLast { depth } => (1, depth),
-        History::KeepAll => (2, 0),
-    };
-    let reliability = match qos.reliability {
-        Reliability::Reliable { .. } => 1,
-        Reliability::BestEffort => 2,
-    };
-    let durability = match qos.durability {
-        Durability::TransientLocal => 1,
-        Durability::Volatile => 2,
-    };
-    let liveliness = match qos.liveliness {
-        Liveliness::Automatic => 1,
-        Liveliness::ManualByTopic => 3,
-    };
-    let mut s = format!(
-        "- history: {history}\n  depth: {depth}\n  reliability: {reliability}\n  durability: {durability}\n"
-    );
-    s.push_str(&duration_yaml("deadline", qos.deadline));
-    s.push_str(&duration_yaml("lifespan", qos.lifespan));
-    s.push_str(&format!("  liveliness: {liveliness}\n"));
-    s.push_str(&duration_yaml(
-        "liveliness_lease_duration",
-        qos.liveliness_lease,
-    ));
-    s.push_str("  avoid_ros_namespace_conventions: false\n");
-    s
+    profile(Qos::LATCHED)
 }
 
 #[cfg(test)]
@@ -94,11 +59,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn stream_profile_in_rosbag2_form() {
-        let y = offered_qos_yaml(&stream());
-        assert!(y.starts_with("- history: 1\n  depth: 1000\n  reliability: 1\n  durability: 2\n"));
-        assert!(y.contains("  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"));
-        assert!(y.contains("  liveliness: 1\n"));
-        assert!(y.ends_with("avoid_ros_namespace_conventions: false\n"));
+    fn named_profiles_map_to_rustdds() {
+        let s = stream();
+        assert_eq!(
+            s.history,
+            History::KeepLast {
+                depth: STREAM_DEPTH
+            }
+        );
+        assert_eq!(
+            s.reliability,
+            Reliability::Reliable {
+                when_full: WhenFull::Fail
+            }
+        );
+        assert_eq!(s.durability, Durability::Volatile);
+        let l = latched();
+        assert_eq!(l.durability, Durability::TransientLocal);
+        assert_eq!(
+            l.reliability,
+            Reliability::Reliable {
+                when_full: WhenFull::Wait(Duration::from_millis(100))
+            }
+        );
     }
 }

@@ -18,7 +18,7 @@
 //! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | pub | 1 kHz (`--rate`, ≤ 2 kHz) | reliable, volatile, keep-last 1000 |
 //! | `/<ns>/sim/true_state` | `sensor_msgs/msg/JointState` | pub | every tick | same |
 //! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | sub | one per sample | same |
-//! | `/clock` | `rosgraph_msgs/msg/Clock` | pub (lockstep only) | every tick | reliable, volatile, keep-last 10 |
+//! | `/clock` | `rosgraph_msgs/msg/Clock` | pub (lockstep only) | every tick | reliable, volatile, keep-last 1000 |
 //! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | 1 Hz | reliable, volatile, keep-last 10 |
 //!
 //! `<ns>` defaults to `cart_pendulum`.
@@ -40,20 +40,29 @@
 //! `substeps` steps). A command is *bad* — rejected and counted, the last good one staying
 //! applied — if any output is NaN/infinite or outside its range (|DAC| ≤ 10 V, |PWM|, |BLDC|
 //! ≤ 1, 0 ≤ frequency ≤ 40 kHz). Outputs are applied only while the last good command has
-//! `FLAG_ARM`; otherwise u = 0.
+//! `FLAG_ARM` and the [`Watchdog`] is not latched; otherwise u = 0. The watchdog (the unit's,
+//! `watchdog_ticks`, default [`DEFAULT_WATCHDOG_TICKS`]) latches the outputs off once commands
+//! stop for that many ticks, reports `STATUS_WATCHDOG_TRIPPED` in every sample while latched,
+//! and is cleared only by a command with `FLAG_CLEAR_WATCHDOG` (the controller sets it on an
+//! operator's start, not on an autostart): a crashed controller leaves the rig with its
+//! outputs off, and a restarted one does not turn them on by itself.
 
 use nalgebra::DVector;
 use pendulum_model::{CartPendulum, Rig, Rk4Workspace};
 use pendulum_msgs::io::ChannelMap;
-use pendulum_msgs::{
-    DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, RcpCommand, RcpSample, Time,
-};
+use pendulum_msgs::{DiagnosticStatus, Header, JointState, RcpCommand, RcpSample, Time};
 
-pub mod latency;
+#[cfg(feature = "cli")]
+pub mod cli;
+pub mod node;
 pub mod rng;
 pub mod rotary;
+pub mod watchdog;
 
-pub use latency::LatencyStats;
+pub use watchdog::Watchdog;
+
+pub use node::{CartSetup, Pacing, Plant, SimNode, SimNodeConfig};
+use pendulum_runtime::Report;
 
 /// Errors of setting up a simulation.
 #[derive(Debug, thiserror::Error)]
@@ -122,13 +131,15 @@ pub(crate) fn check_timing(rate_hz: f64, substeps: u32, noise_counts: f64) -> Re
 /// The command intake of one tick, shared by the cart and rotary simulators: the newest
 /// valid command of `received` (oldest first) becomes `active`; invalid ones are counted and
 /// flagged; the tick is flagged late when no valid command answered sample `seq` (the sample
-/// of the previous tick; none is expected before the first). Returns the status bits.
+/// of the previous tick; none is expected before the first). The `watchdog` sees the tick.
+/// Returns the status bits and whether the outputs are enabled (the watchdog not latched).
 pub(crate) fn take_commands(
     received: &[RcpCommand],
     seq: u32,
     active: &mut Option<RcpCommand>,
     stats: &mut SimStats,
-) -> u32 {
+    watchdog: &mut Watchdog,
+) -> (u32, bool) {
     let mut status = 0;
     let mut newest: Option<&RcpCommand> = None;
     for c in received {
@@ -147,10 +158,41 @@ pub(crate) fn take_commands(
         status |= RcpSample::STATUS_LATE_COMMAND;
     }
     if let Some(c) = newest {
-        *active = Some(c.clone());
+        match active {
+            Some(a) => copy_command(a, c),
+            None => *active = Some(c.clone()),
+        }
         stats.commands_applied += 1;
     }
-    status
+    let (wd, enabled) = watchdog.tick(newest);
+    stats.watchdog_trips = watchdog.trips();
+    (status | wd, enabled)
+}
+
+/// `*dst = src.clone()` without allocating: the frame id is copied into `dst`'s string.
+pub(crate) fn copy_command(dst: &mut RcpCommand, src: &RcpCommand) {
+    // Every field named, so that a new one cannot be forgotten here.
+    let RcpCommand {
+        header,
+        sequence,
+        answers_sample,
+        flags,
+        pwm,
+        bldc,
+        dac,
+        digital_out,
+        frequency_hz,
+    } = src;
+    dst.header.stamp = header.stamp;
+    dst.header.frame_id.clone_from(&header.frame_id);
+    dst.sequence = *sequence;
+    dst.answers_sample = *answers_sample;
+    dst.flags = *flags;
+    dst.pwm = *pwm;
+    dst.bldc = *bldc;
+    dst.dac = *dac;
+    dst.digital_out = *digital_out;
+    dst.frequency_hz = *frequency_hz;
 }
 
 /// Checks every output of a command against the unit's ranges.
@@ -171,6 +213,13 @@ pub fn validate_command(cmd: &RcpCommand) -> Result<(), CommandError> {
             RcpCommand::FREQUENCY_LIMIT_HZ,
         ),
     ];
+    // Every value in range (false for NaN): the usual case, decided without naming a field.
+    if groups
+        .iter()
+        .all(|(_, values, min, max)| values.iter().all(|&v| v >= *min && v <= *max))
+    {
+        return Ok(());
+    }
     for (field, values, min, max) in groups {
         for (index, &value) in values.iter().enumerate() {
             if !value.is_finite() {
@@ -209,7 +258,14 @@ pub struct SimConfig {
     pub channels: ChannelMap,
     /// `frame_id` of the samples.
     pub frame_id: String,
+    /// The unit's command watchdog [ticks]: once commands have come, this many ticks in a row
+    /// without a valid one latch the outputs off ([`Watchdog`]); 0 turns it off.
+    pub watchdog_ticks: u32,
 }
+
+/// The simulators' default watchdog [ticks]: 100 ms at 1 kHz, 50 ms at 2 kHz — far beyond a
+/// late command, well inside the time a held acceleration takes the cart to the rail end.
+pub const DEFAULT_WATCHDOG_TICKS: u32 = 100;
 
 impl Default for SimConfig {
     fn default() -> Self {
@@ -220,6 +276,7 @@ impl Default for SimConfig {
             seed: 1,
             channels: ChannelMap::default(),
             frame_id: "cart_pendulum".into(),
+            watchdog_ticks: DEFAULT_WATCHDOG_TICKS,
         }
     }
 }
@@ -239,6 +296,8 @@ pub struct SimStats {
     pub last_bad_reason: Option<String>,
     /// Ticks at which the cart was held at a rail end.
     pub end_stop_ticks: u64,
+    /// Times the command watchdog latched the outputs off.
+    pub watchdog_trips: u64,
 }
 
 /// What one tick produces.
@@ -265,6 +324,8 @@ pub struct Simulator {
     k: u64,
     seq: u32,
     active: Option<RcpCommand>,
+    enabled: bool,
+    watchdog: Watchdog,
     stats: SimStats,
     rng: rng::SplitMix64,
     names: Vec<String>,
@@ -308,6 +369,8 @@ impl Simulator {
             k: 0,
             seq: 0,
             active: None,
+            enabled: true,
+            watchdog: Watchdog::new(cfg.watchdog_ticks),
             stats: SimStats::default(),
             rng: rng::SplitMix64::new(cfg.seed),
             names,
@@ -346,10 +409,11 @@ impl Simulator {
         self.seq
     }
 
-    /// The cart acceleration [m/s²] currently applied.
+    /// The cart acceleration [m/s²] currently applied (0 unless the active command is armed
+    /// and the watchdog is not latched).
     pub fn applied_acceleration(&self) -> f64 {
         match &self.active {
-            Some(c) if c.flags & RcpCommand::FLAG_ARM != 0 => self
+            Some(c) if self.enabled && c.flags & RcpCommand::FLAG_ARM != 0 => self
                 .cfg
                 .channels
                 .volts_to_accel(c.dac[self.cfg.channels.accel_dac]),
@@ -361,12 +425,20 @@ impl Simulator {
     /// last tick, oldest first), sample at t_k, integrate to t_{k+1}. `stamp` goes on the
     /// sample's header (wall time in real time, sim time in lockstep).
     pub fn tick(&mut self, received: &[RcpCommand], stamp: Time) -> TickOutput {
-        let mut status = take_commands(received, self.seq, &mut self.active, &mut self.stats);
+        let (mut status, enabled) = take_commands(
+            received,
+            self.seq,
+            &mut self.active,
+            &mut self.stats,
+            &mut self.watchdog,
+        );
+        self.enabled = enabled;
         let u = self.applied_acceleration();
-        if self
-            .active
-            .as_ref()
-            .is_some_and(|c| c.flags & RcpCommand::FLAG_ARM != 0)
+        if enabled
+            && self
+                .active
+                .as_ref()
+                .is_some_and(|c| c.flags & RcpCommand::FLAG_ARM != 0)
         {
             status |= RcpSample::STATUS_ARMED;
         }
@@ -434,40 +506,39 @@ impl Simulator {
         }
     }
 
-    /// A `/diagnostics` report of the counters, plus `extra` values (e.g. latency from the
-    /// binary).
-    pub fn diagnostics(&self, stamp: Time, extra: Vec<KeyValue>) -> DiagnosticArray {
-        let s = &self.stats;
-        let level = if s.bad_commands > 0 || s.end_stop_ticks > 0 {
-            DiagnosticStatus::WARN
-        } else {
-            DiagnosticStatus::OK
-        };
-        let mut values = vec![
-            KeyValue::new("ticks", s.ticks),
-            KeyValue::new("sim_time_s", format!("{:.6}", self.time())),
-            KeyValue::new("commands_applied", s.commands_applied),
-            KeyValue::new("late_commands", s.late_commands),
-            KeyValue::new("bad_commands", s.bad_commands),
-            KeyValue::new("end_stop_ticks", s.end_stop_ticks),
-        ];
-        if let Some(r) = &s.last_bad_reason {
-            values.push(KeyValue::new("last_bad_command", r));
-        }
-        values.extend(extra);
-        DiagnosticArray {
-            header: Header {
-                stamp,
-                frame_id: self.cfg.frame_id.clone(),
-            },
-            status: vec![DiagnosticStatus {
-                level,
-                name: "pendulum_sim: rcp".into(),
-                message: format!("{} late, {} bad commands", s.late_commands, s.bad_commands),
-                hardware_id: format!("sim:{}", self.cfg.frame_id),
-                values,
-            }],
-        }
+    /// The counters as a `/diagnostics` report.
+    pub fn report(&self, r: &mut Report) {
+        report_stats(&self.stats, self.time(), self.watchdog.latched(), r);
+        r.value("end_stop_ticks", self.stats.end_stop_ticks);
+    }
+}
+
+/// The counters both simulators report on `/diagnostics`: WARN after a bad command or an
+/// end-stop hit, ERROR while the watchdog holds the outputs off.
+pub(crate) fn report_stats(s: &SimStats, time: f64, latched: bool, r: &mut Report) {
+    let (level, what) = if latched {
+        (DiagnosticStatus::ERROR, "watchdog tripped: outputs off, ")
+    } else if s.bad_commands > 0 || s.end_stop_ticks > 0 {
+        (DiagnosticStatus::WARN, "")
+    } else {
+        (DiagnosticStatus::OK, "")
+    };
+    r.status(
+        level,
+        format!(
+            "{what}{} late, {} bad commands",
+            s.late_commands, s.bad_commands
+        ),
+    );
+    r.value("ticks", s.ticks);
+    r.value("sim_time_s", format!("{time:.6}"));
+    r.value("commands_applied", s.commands_applied);
+    r.value("late_commands", s.late_commands);
+    r.value("bad_commands", s.bad_commands);
+    r.value("watchdog_trips", s.watchdog_trips);
+    r.value("watchdog_latched", latched);
+    if let Some(b) = &s.last_bad_reason {
+        r.value("last_bad_command", b);
     }
 }
 

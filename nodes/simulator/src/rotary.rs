@@ -13,11 +13,14 @@
 
 use pendulum_model::rotary::{RotaryPendulum, RotaryRig};
 use pendulum_msgs::rotary_io::RotaryChannelMap;
-use pendulum_msgs::{
-    DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, RcpCommand, RcpSample, Time,
-};
+use pendulum_msgs::{Header, JointState, RcpCommand, RcpSample, Time};
 
-use crate::{check_timing, quantise, rng, take_commands, SimError, SimStats, TickOutput};
+use pendulum_runtime::Report;
+
+use crate::{
+    check_timing, quantise, rng, take_commands, SimError, SimStats, TickOutput, Watchdog,
+    DEFAULT_WATCHDOG_TICKS,
+};
 
 /// Settings of the rotary simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +37,8 @@ pub struct RotarySimConfig {
     pub channels: RotaryChannelMap,
     /// `frame_id` of the samples.
     pub frame_id: String,
+    /// The unit's command watchdog [ticks] (see [`crate::SimConfig::watchdog_ticks`]).
+    pub watchdog_ticks: u32,
 }
 
 impl Default for RotarySimConfig {
@@ -45,6 +50,7 @@ impl Default for RotarySimConfig {
             seed: 1,
             channels: RotaryChannelMap::default(),
             frame_id: "rotary_pendulum".into(),
+            watchdog_ticks: DEFAULT_WATCHDOG_TICKS,
         }
     }
 }
@@ -59,6 +65,8 @@ pub struct RotarySimulator {
     k: u64,
     seq: u32,
     active: Option<RcpCommand>,
+    enabled: bool,
+    watchdog: Watchdog,
     stats: SimStats,
     rng: rng::SplitMix64,
     kick: f64,
@@ -82,12 +90,14 @@ impl RotarySimulator {
             arm_cpr: rig.sensors.arm_counts_per_rev as f64,
             pend_cpr: rig.sensors.pendulum_counts_per_rev as f64,
             rng: rng::SplitMix64::new(cfg.seed),
+            watchdog: Watchdog::new(cfg.watchdog_ticks),
             model,
             cfg,
             x: x0,
             k: 0,
             seq: 0,
             active: None,
+            enabled: true,
             stats: SimStats::default(),
             kick: 0.0,
         })
@@ -128,7 +138,7 @@ impl RotarySimulator {
     /// The motor voltage \[V\] applied now (0 unless the active command is armed).
     pub fn applied_voltage(&self) -> f64 {
         match &self.active {
-            Some(c) if c.flags & RcpCommand::FLAG_ARM != 0 => {
+            Some(c) if self.enabled && c.flags & RcpCommand::FLAG_ARM != 0 => {
                 let v = self
                     .cfg
                     .channels
@@ -143,12 +153,20 @@ impl RotarySimulator {
     /// One tick (the cart simulator's semantics): apply the newest valid command
     /// of `received`, sample at t_k, integrate to t_{k+1} with the voltage held.
     pub fn tick(&mut self, received: &[RcpCommand], stamp: Time) -> TickOutput {
-        let mut status = take_commands(received, self.seq, &mut self.active, &mut self.stats);
+        let (mut status, enabled) = take_commands(
+            received,
+            self.seq,
+            &mut self.active,
+            &mut self.stats,
+            &mut self.watchdog,
+        );
+        self.enabled = enabled;
         let v = self.applied_voltage();
-        if self
-            .active
-            .as_ref()
-            .is_some_and(|c| c.flags & RcpCommand::FLAG_ARM != 0)
+        if enabled
+            && self
+                .active
+                .as_ref()
+                .is_some_and(|c| c.flags & RcpCommand::FLAG_ARM != 0)
         {
             status |= RcpSample::STATUS_ARMED;
         }
@@ -199,38 +217,10 @@ impl RotarySimulator {
         }
     }
 
-    /// A `/diagnostics` report of the counters plus `extra`.
-    pub fn diagnostics(&self, stamp: Time, extra: Vec<KeyValue>) -> DiagnosticArray {
-        let s = &self.stats;
-        let mut values = vec![
-            KeyValue::new("ticks", s.ticks),
-            KeyValue::new("sim_time_s", format!("{:.6}", self.time())),
-            KeyValue::new("commands_applied", s.commands_applied),
-            KeyValue::new("late_commands", s.late_commands),
-            KeyValue::new("bad_commands", s.bad_commands),
-            KeyValue::new("motor_voltage_v", format!("{:.3}", self.applied_voltage())),
-        ];
-        if let Some(r) = &s.last_bad_reason {
-            values.push(KeyValue::new("last_bad_command", r));
-        }
-        values.extend(extra);
-        DiagnosticArray {
-            header: Header {
-                stamp,
-                frame_id: self.cfg.frame_id.clone(),
-            },
-            status: vec![DiagnosticStatus {
-                level: if s.bad_commands > 0 {
-                    DiagnosticStatus::WARN
-                } else {
-                    DiagnosticStatus::OK
-                },
-                name: "pendulum_sim: rcp".into(),
-                message: format!("{} late, {} bad commands", s.late_commands, s.bad_commands),
-                hardware_id: format!("sim:{}", self.cfg.frame_id),
-                values,
-            }],
-        }
+    /// The counters as a `/diagnostics` report.
+    pub fn report(&self, r: &mut Report) {
+        crate::report_stats(&self.stats, self.time(), self.watchdog.latched(), r);
+        r.value("motor_voltage_v", format!("{:.3}", self.applied_voltage()));
     }
 }
 

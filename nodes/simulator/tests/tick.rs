@@ -112,8 +112,9 @@ fn bad_commands_are_rejected_counted_and_the_last_good_one_stays() {
         "{reason}"
     );
     // Diagnostics carry the counts.
-    let d = sim.diagnostics(Time::default(), vec![]);
-    let kv: Vec<_> = d.status[0]
+    let mut d = pendulum_runtime::Report::default();
+    sim.report(&mut d);
+    let kv: Vec<_> = d
         .values
         .iter()
         .map(|k| (k.key.as_str(), k.value.as_str()))
@@ -224,4 +225,50 @@ fn bad_configuration_is_an_error() {
     let mut x = hanging();
     x[2] = f64::NAN;
     assert!(Simulator::new(&r, SimConfig::default(), &x).is_err());
+}
+
+#[test]
+fn the_watchdog_latches_the_outputs_off_until_a_command_clears_it() {
+    let cfg = SimConfig {
+        watchdog_ticks: 5,
+        ..SimConfig::default()
+    };
+    let mut sim = Simulator::new(&rig(), cfg, &hanging()).unwrap();
+    // Before any command the watchdog does not count.
+    for _ in 0..20 {
+        let s = sim.tick(&[], Time::default()).sample;
+        assert_eq!(s.status & RcpSample::STATUS_WATCHDOG_TRIPPED, 0);
+    }
+    let seq = sim.last_sequence();
+    sim.tick(&[cmd(1, seq, 2.0, true)], Time::default());
+    assert!((sim.applied_acceleration() - 2.0).abs() < 1e-6);
+    // Four silent ticks hold the command (late), the fifth trips the watchdog.
+    for _ in 0..4 {
+        let s = sim.tick(&[], Time::default()).sample;
+        assert_eq!(s.status & RcpSample::STATUS_WATCHDOG_TRIPPED, 0);
+        assert!((sim.applied_acceleration() - 2.0).abs() < 1e-6);
+    }
+    let s = sim.tick(&[], Time::default()).sample;
+    assert_ne!(s.status & RcpSample::STATUS_WATCHDOG_TRIPPED, 0);
+    assert_eq!(s.status & RcpSample::STATUS_ARMED, 0);
+    assert_eq!(sim.applied_acceleration(), 0.0);
+    assert_eq!(sim.stats().watchdog_trips, 1);
+    // A restarted controller's armed commands do not re-enable the outputs ...
+    for k in 0..10 {
+        let seq = sim.last_sequence();
+        let s = sim
+            .tick(&[cmd(10 + k, seq, 2.0, true)], Time::default())
+            .sample;
+        assert_ne!(s.status & RcpSample::STATUS_WATCHDOG_TRIPPED, 0);
+        assert_eq!(sim.applied_acceleration(), 0.0);
+    }
+    // ... until one clears the watchdog (the controller does so on a start).
+    let seq = sim.last_sequence();
+    let mut clear = cmd(30, seq, 2.0, true);
+    clear.flags |= RcpCommand::FLAG_CLEAR_WATCHDOG;
+    let s = sim.tick(&[clear], Time::default()).sample;
+    assert_eq!(s.status & RcpSample::STATUS_WATCHDOG_TRIPPED, 0);
+    assert_ne!(s.status & RcpSample::STATUS_ARMED, 0);
+    assert!((sim.applied_acceleration() - 2.0).abs() < 1e-6);
+    assert_eq!(sim.stats().watchdog_trips, 1);
 }

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use anyhow::Context as _;
 use pendulum_msgs::{DiagnosticArray, JointState, RcpCommand, RcpSample};
 use pendulum_recorder::{Bag, RECORDING_METADATA, RUN_METADATA};
-use pendulum_ros::topics::{self, RigTopics};
+use pendulum_runtime::topics::{self, RigTopics};
 use serde::Serialize;
 
 /// The decoded topics of one rig in a recording.
@@ -526,6 +526,10 @@ pub fn to_text(s: &Summary) -> String {
         line(format!(
             "  max |y| {:.4} m, max |ydot| {:.3} m/s, max |u| {:.2} m/s^2",
             w.max_abs_y_m, w.max_abs_ydot_m_s, w.max_abs_u
+        ));
+        line(format!(
+            "  after T: max |u| {:.2} m/s^2, u RMS {:.3} m/s^2",
+            w.max_abs_u_after_t, w.u_rms_after_t
         ));
         for (k, e) in &w.tracking_deg {
             line(format!(

@@ -1,0 +1,125 @@
+//! # pendulum_container — several nodes in one process
+//!
+//! `pendulum-container` runs the nodes named on its command line in one process, each with
+//! the arguments its own binary takes, separated by `::`:
+//!
+//! ```text
+//! pendulum-container [OPTIONS] :: estimator --rig R.yaml :: controller --rig R.yaml --autostart balance
+//! ```
+//!
+//! - On DDS (default), as a ROS 2 component container: each node is its own ROS 2 node on
+//!   one participant; messages between them are handed over in process (no serialisation, no
+//!   DDS hop) and still published for everyone else.
+//! - With `--lockstep`, on the one-process lockstep executor: no DDS at all, the clock is the
+//!   simulator's `/clock`, and a run is deterministic (the same node set over DDS in lockstep
+//!   gives the same messages).
+//!
+//! This library parses the node chunks ([`parse_nodes`]); the binary runs them.
+
+use anyhow::{bail, Context as _};
+use clap::Parser;
+use pendulum_runtime::Launch;
+
+/// The node kinds the container can run, as named on its command line.
+pub const KINDS: &[&str] = &["sim", "estimator", "controller", "tf"];
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct SimCli {
+    #[command(flatten)]
+    a: pendulum_sim::cli::SimArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct EstimatorCli {
+    #[command(flatten)]
+    a: pendulum_estimator::cli::EstimatorArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct ControllerCli {
+    #[command(flatten)]
+    a: pendulum_controller::cli::ControllerArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct TfCli {
+    #[command(flatten)]
+    a: pendulum_tf::cli::TfArgs,
+}
+
+/// One node from its kind and arguments (what its own binary takes, without the real-time
+/// and ROS options, which the container sets for all).
+pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
+    let ctx = || format!("{kind} {}", args.join(" "));
+    match kind {
+        "sim" => pendulum_sim::cli::launch(&SimCli::try_parse_from(args).with_context(ctx)?.a),
+        "estimator" => pendulum_estimator::cli::launch(
+            &EstimatorCli::try_parse_from(args).with_context(ctx)?.a,
+        ),
+        "controller" => pendulum_controller::cli::launch(
+            &ControllerCli::try_parse_from(args).with_context(ctx)?.a,
+        ),
+        "tf" => pendulum_tf::cli::launch(&TfCli::try_parse_from(args).with_context(ctx)?.a),
+        other => bail!("unknown node kind {other:?} (known: {})", KINDS.join(", ")),
+    }
+}
+
+/// Splits a command line at `::`: the container's own arguments, then one
+/// `(kind, arguments)` per node.
+pub fn split(argv: &[String]) -> (Vec<String>, Vec<(String, Vec<String>)>) {
+    let mut chunks = argv.split(|a| a == "::");
+    let own = chunks.next().map(<[String]>::to_vec).unwrap_or_default();
+    let nodes = chunks
+        .filter(|c| !c.is_empty())
+        .map(|c| (c[0].clone(), c[1..].to_vec()))
+        .collect();
+    (own, nodes)
+}
+
+/// Every node chunk launched.
+pub fn parse_nodes(nodes: &[(String, Vec<String>)]) -> anyhow::Result<Vec<Launch>> {
+    if nodes.is_empty() {
+        bail!(
+            "no node given: add `:: KIND ARGS...` for each (kinds: {})",
+            KINDS.join(", ")
+        );
+    }
+    nodes.iter().map(|(k, a)| launch(k, a)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(v: &[&str]) -> Vec<String> {
+        v.iter().map(|x| x.to_string()).collect()
+    }
+
+    #[test]
+    fn command_lines_split_at_double_colons() {
+        let (own, nodes) = split(&s(&[
+            "--lockstep",
+            "::",
+            "sim",
+            "--rig",
+            "r.yaml",
+            "::",
+            "estimator",
+            "--rig",
+            "r.yaml",
+        ]));
+        assert_eq!(own, s(&["--lockstep"]));
+        assert_eq!(nodes.len(), 2);
+        assert_eq!(nodes[0], ("sim".into(), s(&["--rig", "r.yaml"])));
+        assert_eq!(nodes[1].0, "estimator");
+        assert!(parse_nodes(&[]).is_err());
+        let e = launch("nope", &[]).unwrap_err().to_string();
+        assert!(e.contains("unknown node kind"), "{e}");
+        let e = format!("{:#}", launch("sim", &s(&["--rate", "x"])).unwrap_err());
+        assert!(e.contains("--rate"), "{e}");
+    }
+}
