@@ -4,7 +4,7 @@
 Problem: swing-up (all links down -> all up) of the rig, Hermite-Simpson (separated) with
 K intervals, free T, objective T + R * quadrature of u^2, |y|, |y'|, |u| from the rig's limits,
 and every |joint rate| <= --max-rate (default 20 rad/s, the planner's default; 0: free).
-CasADi gets its own model, written here from SPEC section 1 (absolute-angle mass matrix,
+CasADi gets its own model, written here from docs/model.md (absolute-angle mass matrix,
 relative coordinates by S), so the comparison is also a check of the Rust model. Both
 start from the same smooth guesses (cosine blend, T = each of --guesses, default 2.5 s) and
 keep the lowest cost: the planner as one multi-start run (with its homotopy in R from

@@ -97,7 +97,7 @@ pub trait RosMessage: Serialize + DeserializeOwned + Clone + Send + 'static {
         Self::DEF.full_name()
     }
 
-    /// The full `ros2msg` schema text with dependencies (SPEC §8).
+    /// The full `ros2msg` schema text with dependencies (docs/recording.md).
     fn schema_text() -> String {
         Self::DEF.schema_text()
     }

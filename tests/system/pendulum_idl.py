@@ -1,6 +1,6 @@
 """ROS 2 message types as Cyclone DDS IDL structs, under the DDS type names ROS 2 uses
 (`pkg::msg::dds_::Name_`). With these, a Python Cyclone DDS participant reads and writes the
-nodes' topics as `ros2 topic echo` or an rclpy node would (SPEC section 7).
+nodes' topics as `ros2 topic echo` or an rclpy node would (docs/ros2-interop.md).
 
 Field for field as `msgs/msg/*.msg` and the standard ROS definitions.
 """

@@ -1,6 +1,6 @@
 //! # pendulum_bridge — the LW-RCP02 bridge, its protocol, the cart drive and a virtual unit
 //!
-//! The LW-RCP02 (paper 1, Table 1; SPEC §6) samples the rig every Ts (1 kHz default, 2 kHz
+//! The LW-RCP02 (paper 1, Table 1; docs/lw-rcp02-protocol.md) samples the rig every Ts (1 kHz default, 2 kHz
 //! maximum) and pushes one sample frame per tick over USB (a CDC serial device,
 //! `/dev/ttyACM*`); the host answers each with a command frame, applied at the next tick. This
 //! crate holds:

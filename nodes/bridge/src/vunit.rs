@@ -15,6 +15,7 @@
 //! bursting through the missed ones. Frames received between two ticks are stamped on the
 //! unit clock: the unit time of the last tick plus the caller's time since it.
 
+use pendulum_model::SplitMix64;
 use pendulum_runtime::stats::Histogram;
 
 use crate::bridge::describe;
@@ -337,7 +338,7 @@ impl Vunit {
             let m = self.max_after_settle.get_or_insert((0.0, vec![0.0; n]));
             m.0 = m.0.max(x[0].abs());
             for i in 0..n {
-                let deg = (x[1 + i].to_degrees() + 180.0).rem_euclid(360.0) - 180.0;
+                let deg = pendulum_model::wrap_deg(x[1 + i].to_degrees());
                 m.1[i] = m.1[i].max(deg.abs());
             }
         }
@@ -398,11 +399,11 @@ impl Vunit {
 }
 
 /// A seeded byte corrupter for fault tests: flips one random bit of a byte with probability
-/// `p` (SplitMix64).
+/// `p` ([`SplitMix64`]).
 #[derive(Debug, Clone)]
 pub struct Corrupter {
     p: f64,
-    state: u64,
+    rng: SplitMix64,
     /// Bytes corrupted so far.
     pub corrupted: u64,
 }
@@ -412,17 +413,9 @@ impl Corrupter {
     pub fn new(p: f64, seed: u64) -> Self {
         Corrupter {
             p,
-            state: seed,
+            rng: SplitMix64::new(seed),
             corrupted: 0,
         }
-    }
-
-    fn next(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
     }
 
     /// Corrupts `data` in place; returns whether any byte was changed.
@@ -432,7 +425,7 @@ impl Corrupter {
         }
         let mut hit = false;
         for b in data.iter_mut() {
-            let r = self.next();
+            let r = self.rng.next_u64();
             if ((r >> 11) as f64) / ((1u64 << 53) as f64) < self.p {
                 *b ^= 1 << (r & 7);
                 self.corrupted += 1;

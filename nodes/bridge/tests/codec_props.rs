@@ -8,14 +8,15 @@ use pendulum_bridge::protocol::{
     StreamDecoder, MAX_REPEAT,
 };
 
-struct Rng(u64);
+use pendulum_model::SplitMix64;
+
+struct Rng(SplitMix64);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Rng(SplitMix64::new(seed))
+    }
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     fn below(&mut self, n: u64) -> u64 {
         self.next() % n.max(1)
@@ -136,7 +137,7 @@ fn frames(r: &mut Rng, n: usize) -> Vec<Frame> {
 
 #[test]
 fn datagram_and_stream_round_trip() {
-    let mut r = Rng(1);
+    let mut r = Rng::new(1);
     for case in 0..20_000 {
         let f = random_frame(&mut r);
         assert_eq!(decode_datagram(&encode_datagram(&f)), Ok(f), "case {case}");
@@ -149,7 +150,7 @@ fn datagram_and_stream_round_trip() {
 
 #[test]
 fn any_split_of_the_stream_gives_the_same_frames() {
-    let mut r = Rng(2);
+    let mut r = Rng::new(2);
     for case in 0..500 {
         let n = 1 + r.below(20) as usize;
         let fs = frames(&mut r, n);
@@ -175,7 +176,7 @@ fn any_split_of_the_stream_gives_the_same_frames() {
 
 #[test]
 fn resynchronises_after_garbage() {
-    let mut r = Rng(3);
+    let mut r = Rng::new(3);
     for case in 0..2000 {
         let n = 1 + r.below(5) as usize;
         let fs = frames(&mut r, n);
@@ -202,7 +203,7 @@ fn resynchronises_after_garbage() {
 
 #[test]
 fn corrupted_bytes_never_yield_a_wrong_frame_and_are_all_counted() {
-    let mut r = Rng(4);
+    let mut r = Rng::new(4);
     let (mut frames_sent, mut recovered, mut errors) = (0usize, 0usize, 0usize);
     for case in 0..3000 {
         let fs = frames(&mut r, 10);
@@ -252,7 +253,7 @@ fn corrupted_bytes_never_yield_a_wrong_frame_and_are_all_counted() {
 
 #[test]
 fn truncated_and_extended_datagrams_are_errors() {
-    let mut r = Rng(5);
+    let mut r = Rng::new(5);
     for _ in 0..2000 {
         let f = random_frame(&mut r);
         let d = encode_datagram(&f);

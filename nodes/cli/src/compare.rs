@@ -241,15 +241,6 @@ fn plan_signals(plan: &Plan) -> anyhow::Result<BTreeMap<String, Signal>> {
     Ok(out)
 }
 
-fn wrap180(d: f64) -> f64 {
-    let w = d.rem_euclid(360.0);
-    if w > 180.0 {
-        w - 360.0
-    } else {
-        w
-    }
-}
-
 fn compare_signal(key: &str, run: &Signal, reference: &Signal, threshold: f64) -> SignalError {
     let (mut sum, mut max, mut n, mut departed) = (0.0, 0.0f64, 0usize, None);
     let (lo, hi) = (
@@ -263,7 +254,7 @@ fn compare_signal(key: &str, run: &Signal, reference: &Signal, threshold: f64) -
         let Some(r) = reference.at(t) else { continue };
         let mut e = v - r;
         if key.starts_with("theta") {
-            e = wrap180(e);
+            e = pendulum_model::wrap_deg(e);
         }
         sum += e * e;
         max = max.max(e.abs());
@@ -493,7 +484,7 @@ pub fn swingup_summary(
             s.t.iter()
                 .zip(&s.v)
                 .filter(|(t, _)| **t >= t_plan && **t <= t_plan + balance_window_s)
-                .map(|(_, v)| wrap180(v - tgt).abs())
+                .map(|(_, v)| pendulum_model::wrap_deg(v - tgt).abs())
                 .fold(0.0, f64::max);
         after.insert(k.clone(), m);
         end_t = end_t.max(s.t.last().copied().unwrap_or(0.0));

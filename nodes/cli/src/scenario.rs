@@ -358,19 +358,9 @@ pub fn run(r: &SwingupRun) -> anyhow::Result<SwingupOutcome> {
     Ok(out)
 }
 
+/// `a` \[rad\] in degrees, wrapped into (−180°, 180°].
 fn wrap_deg(a: f64) -> f64 {
-    let d = a.to_degrees();
-    // rem_euclid is the identity on [0, 360): skip its remainder there (same value).
-    let d = if (0.0..360.0).contains(&d) {
-        d
-    } else {
-        d.rem_euclid(360.0)
-    };
-    if d > 180.0 {
-        d - 360.0
-    } else {
-        d
-    }
+    pendulum_model::wrap_deg(a.to_degrees())
 }
 
 /// Mean-square power [unit²] of the samples `x` (rate `rate_hz` [Hz]) in the DFT bins of the

@@ -6,10 +6,10 @@ use std::time::Instant;
 use anyhow::Context as _;
 use pendulum_estimator::{EstimatorConfig, FilterKind};
 use pendulum_model::Rig;
+use pendulum_model::SplitMix64;
 use pendulum_msgs::{Header, Plan};
 use pendulum_planner::plan::{to_msg, PlanFile};
 use pendulum_runtime::cli as parse;
-use pendulum_sim::rng::SplitMix64;
 use serde::Serialize;
 
 use crate::scenario::{self, SwingupOutcome, SwingupRun};

@@ -28,7 +28,7 @@ fn upright_triple_has_the_papers_unstable_poles_and_a_stabilising_lqr() {
     assert_eq!(a.len(), 9);
     assert!(a.iter().all(|r| r.as_array().unwrap().len() == 9));
     assert_eq!(v["b"].as_array().unwrap().len(), 9);
-    // SPEC §1: three unstable poles near 4.6, 10.1 and 17.6 1/s.
+    // docs/model.md: three unstable poles near 4.6, 10.1 and 17.6 1/s.
     let mut unstable: Vec<f64> = v["eigenvalues"]
         .as_array()
         .unwrap()

@@ -36,7 +36,7 @@ pub mod two_dof;
 use std::collections::VecDeque;
 
 use nalgebra::DMatrix;
-use pendulum_model::{CartPendulum, Equilibrium, Rig};
+use pendulum_model::{wrap_pi, CartPendulum, Equilibrium, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{Header, JointState, RcpCommand, Time};
 
@@ -132,25 +132,6 @@ pub struct LqBalance {
     fault: Option<String>,
     residual: f64,
     closed_loop: Vec<(f64, f64)>,
-}
-
-/// `x.rem_euclid(m)` for m > 0, skipping the remainder where it is the identity (x already
-/// in [0, m)): the same value, bit for bit, without a `fmod` call per joint and sample.
-pub(crate) fn rem_euclid(x: f64, m: f64) -> f64 {
-    if (0.0..m).contains(&x) {
-        x
-    } else {
-        x.rem_euclid(m)
-    }
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let w = rem_euclid(a + std::f64::consts::PI, std::f64::consts::TAU) - std::f64::consts::PI;
-    if w == -std::f64::consts::PI {
-        std::f64::consts::PI
-    } else {
-        w
-    }
 }
 
 impl LqBalance {

@@ -22,7 +22,7 @@
 //! when a joint leaves `max_balance_angle` of the target in balance (of the start in hold), or
 //! on [`TwoDof::stop`].
 
-use pendulum_model::{CartPendulum, Scheme};
+use pendulum_model::{wrap_pi, CartPendulum, Scheme};
 use pendulum_msgs::{JointState, Plan};
 
 /// Errors of building a reference or stepping the controller.
@@ -36,16 +36,6 @@ pub enum TwoDofError {
     BadState(String),
 }
 
-/// How u*(t) is interpolated between plan points: as the collocation scheme assumed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Interpolation {
-    /// Piecewise linear (trapezoidal collocation).
-    Linear,
-    /// Piecewise quadratic through (t_k, t_k+½, t_k+1) (Hermite–Simpson; the plan points
-    /// include the interval midpoints, so P = 2N + 1).
-    QuadraticMidpoints,
-}
-
 /// A planned trajectory to track: x*(t), u*(t), K(t) on a time grid, and the final LQR gain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -55,7 +45,7 @@ pub struct Reference {
     inputs: Vec<f64>,
     gains: Vec<f64>,
     final_gain: Vec<f64>,
-    interpolation: Interpolation,
+    scheme: Scheme,
     /// With [`Reference::with_model`]: the points' states and f(x_j, u_j) as rows, for the
     /// scheme's own state interpolant (cubic Hermite for Hermite–Simpson).
     cubic: Option<Rows>,
@@ -85,7 +75,7 @@ impl Reference {
         gains: Vec<f64>,
         final_gain: Vec<f64>,
         state_dim: usize,
-        interpolation: Interpolation,
+        scheme: Scheme,
     ) -> Result<Self, TwoDofError> {
         let p = times.len();
         let n = state_dim;
@@ -121,7 +111,7 @@ impl Reference {
         if times[0].abs() > 1e-12 || times.windows(2).any(|w| w[1] <= w[0]) {
             return bad("times must start at 0 and increase".into());
         }
-        if interpolation == Interpolation::QuadraticMidpoints && p.is_multiple_of(2) {
+        if scheme == Scheme::HermiteSimpson && p.is_multiple_of(2) {
             return bad(format!(
                 "{p} points: Hermite–Simpson plans have 2N+1 (with midpoints)"
             ));
@@ -133,7 +123,7 @@ impl Reference {
             inputs,
             gains,
             final_gain,
-            interpolation,
+            scheme,
             cubic: None,
         })
     }
@@ -191,11 +181,7 @@ impl Reference {
                 plan.input_dim
             )));
         }
-        let interpolation = match plan.scheme.as_str() {
-            "hermite-simpson" => Interpolation::QuadraticMidpoints,
-            "trapezoidal" => Interpolation::Linear,
-            other => return Err(TwoDofError::BadPlan(format!("unknown scheme {other:?}"))),
-        };
+        let scheme: Scheme = plan.scheme.parse().map_err(TwoDofError::BadPlan)?;
         Reference::new(
             plan.times.clone(),
             plan.states.clone(),
@@ -203,7 +189,7 @@ impl Reference {
             plan.gains.clone(),
             plan.final_gain.clone(),
             plan.state_dim as usize,
-            interpolation,
+            scheme,
         )
     }
 
@@ -250,11 +236,8 @@ impl Reference {
         let (a, b) = (i * n, (i + 1) * n);
         match &self.cubic {
             Some((rows, derivs)) => {
-                let scheme = match self.interpolation {
-                    Interpolation::Linear => Scheme::Trapezoidal,
-                    Interpolation::QuadraticMidpoints => Scheme::HermiteSimpson,
-                };
-                scheme.state_into(&self.times, rows, derivs, t, &mut out.x);
+                self.scheme
+                    .state_into(&self.times, rows, derivs, t, &mut out.x);
             }
             None => lerp_into(
                 &self.states[a..a + n],
@@ -264,13 +247,13 @@ impl Reference {
             ),
         }
         lerp_into(&self.gains[a..a + n], &self.gains[b..b + n], s, &mut out.k);
-        out.u = self.input(t, i, s);
+        out.u = self.scheme.input_at(&self.times, &self.inputs, t);
     }
 
     /// u*(τ) alone [m/s²] (what [`Self::at`] gives as `u`), e.g. at the feedforward lead.
     pub fn u_at(&self, tau: f64) -> f64 {
-        let (t, i, s) = self.locate(tau);
-        self.input(t, i, s)
+        let t = tau.clamp(0.0, self.duration());
+        self.scheme.input_at(&self.times, &self.inputs, t)
     }
 
     /// The clamped time t, the interval [i, i+1] of the points containing it and the
@@ -285,24 +268,6 @@ impl Reference {
         let (t0, t1) = (self.times[i], self.times[i + 1]);
         let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
         (t, i, s)
-    }
-
-    /// u* at t, in interval i at fraction s ([`Self::locate`]), as the scheme assumed.
-    fn input(&self, t: f64, i: usize, s: f64) -> f64 {
-        match self.interpolation {
-            Interpolation::Linear => self.inputs[i] * (1.0 - s) + self.inputs[i + 1] * s,
-            Interpolation::QuadraticMidpoints => {
-                // The interval of the scheme: points (2m, 2m+1, 2m+2).
-                let m = (i / 2) * 2;
-                let (ta, tb) = (self.times[m], self.times[m + 2]);
-                let r = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
-                let (ua, um, ub) = (self.inputs[m], self.inputs[m + 1], self.inputs[m + 2]);
-                // Lagrange basis on r = 0, ½, 1.
-                ua * (2.0 * r - 1.0) * (r - 1.0)
-                    + um * 4.0 * r * (1.0 - r)
-                    + ub * r * (2.0 * r - 1.0)
-            }
-        }
     }
 }
 
@@ -423,10 +388,6 @@ pub struct TwoDof {
 
 /// Largest state dimension 2N+3 of a chain (the controller's state lives on the stack).
 const MAX_STATE: usize = 2 * pendulum_model::MAX_LINKS + 3;
-
-fn wrap_pi(a: f64) -> f64 {
-    crate::rem_euclid(a + std::f64::consts::PI, std::f64::consts::TAU) - std::f64::consts::PI
-}
 
 impl TwoDof {
     /// A controller tracking `reference` within `limits`.
@@ -730,7 +691,7 @@ mod tests {
 
     /// A 1-link reference (n = 5): x*(t) = [0, −π + π t, 0, π, 0], u*(t) = t², K = 1s.
     /// The joint states below move θ1 at π rad/s as the reference does.
-    fn reference(interp: Interpolation) -> Reference {
+    fn reference(interp: Scheme) -> Reference {
         let p = 11;
         let times: Vec<f64> = (0..p).map(|i| i as f64 * 0.1).collect();
         let mut states = vec![];
@@ -771,8 +732,8 @@ mod tests {
 
     #[test]
     fn interpolation_follows_the_scheme() {
-        let lin = reference(Interpolation::Linear);
-        let quad = reference(Interpolation::QuadraticMidpoints);
+        let lin = reference(Scheme::Trapezoidal);
+        let quad = reference(Scheme::HermiteSimpson);
         // u* = t² is exact under quadratic interpolation, not under linear.
         assert!((quad.at(0.25).u - 0.0625).abs() < 1e-12);
         assert!((lin.at(0.25).u - 0.065).abs() < 1e-12);
@@ -791,9 +752,9 @@ mod tests {
             &pendulum_model::Rig::from_yaml_str(pendulum_model::rig::builtin::SINGLE).unwrap(),
         )
         .unwrap();
-        let quad = reference(Interpolation::QuadraticMidpoints);
+        let quad = reference(Scheme::HermiteSimpson);
         for r in [
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             quad.clone(),
             quad.with_model(&model).unwrap(),
         ] {
@@ -825,14 +786,14 @@ mod tests {
             )
         };
         let (t, s, i, g, f) = ok();
-        assert!(Reference::new(t, s, i, g, f, 5, Interpolation::QuadraticMidpoints).is_ok());
+        assert!(Reference::new(t, s, i, g, f, 5, Scheme::HermiteSimpson).is_ok());
         let (t, s, i, g, _) = ok();
-        assert!(Reference::new(t, s, i, g, vec![0.0; 4], 5, Interpolation::Linear).is_err());
+        assert!(Reference::new(t, s, i, g, vec![0.0; 4], 5, Scheme::Trapezoidal).is_err());
         let (_, s, i, g, f) = ok();
-        assert!(Reference::new(vec![0.0, 2.0, 1.0], s, i, g, f, 5, Interpolation::Linear).is_err());
+        assert!(Reference::new(vec![0.0, 2.0, 1.0], s, i, g, f, 5, Scheme::Trapezoidal).is_err());
         let (t, mut s, i, g, f) = ok();
         s[3] = f64::NAN;
-        assert!(Reference::new(t, s, i, g, f, 5, Interpolation::Linear).is_err());
+        assert!(Reference::new(t, s, i, g, f, 5, Scheme::Trapezoidal).is_err());
         let (t, s, i, g, f) = ok();
         assert!(Reference::new(
             t[..2].to_vec(),
@@ -841,7 +802,7 @@ mod tests {
             g[..10].to_vec(),
             f,
             5,
-            Interpolation::QuadraticMidpoints
+            Scheme::HermiteSimpson
         )
         .is_err());
     }
@@ -849,7 +810,7 @@ mod tests {
     #[test]
     fn modes_run_idle_track_balance() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         let idle = c.step(&js(10.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
@@ -877,7 +838,7 @@ mod tests {
     #[test]
     fn hold_balances_at_the_start_until_started() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         assert!(!c.hold(vec![1.0; 4]), "wrong length");
@@ -895,7 +856,7 @@ mod tests {
         }
         // 40° off the start: safe stop (the 30° bound of balance).
         let mut d = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         d.hold(vec![0.0; 5]);
@@ -917,7 +878,7 @@ mod tests {
     #[test]
     fn feedforward_only_ignores_the_error_until_the_bound() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         c.start(true);
@@ -935,7 +896,7 @@ mod tests {
     #[test]
     fn safe_stop_near_the_rail_end_brakes_then_disarms() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         c.start(false);
@@ -953,7 +914,7 @@ mod tests {
     #[test]
     fn a_missing_estimator_brakes_on_the_cart_encoder() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         c.start(false);
@@ -970,7 +931,7 @@ mod tests {
     fn feedforward_lead_evaluates_u_ahead() {
         let mut lim = TwoDofLimits::for_rig(30.0, 0.5);
         lim.feedforward_lead = 0.1;
-        let mut c = TwoDof::new(reference(Interpolation::QuadraticMidpoints), lim);
+        let mut c = TwoDof::new(reference(Scheme::HermiteSimpson), lim);
         c.start(true);
         c.step(&js(0.0, 0.0, -std::f64::consts::PI, 0.0)).unwrap();
         let th = -std::f64::consts::PI + 0.5 * std::f64::consts::PI;
@@ -979,7 +940,7 @@ mod tests {
     }
 
     fn plan_msg() -> Plan {
-        let r = reference(Interpolation::QuadraticMidpoints);
+        let r = reference(Scheme::HermiteSimpson);
         Plan {
             rig_name: "test".into(),
             rig_hash: "00ff".into(),
@@ -1002,7 +963,7 @@ mod tests {
     fn plans_are_checked_before_use() {
         let p = plan_msg();
         let r = Reference::from_plan(&p, Some("00ff")).unwrap();
-        assert_eq!(r, reference(Interpolation::QuadraticMidpoints));
+        assert_eq!(r, reference(Scheme::HermiteSimpson));
         let e = Reference::from_plan(&p, Some("1234")).unwrap_err();
         assert!(e.to_string().contains("is for rig \"test\""), "{e}");
         let mut q = p.clone();
@@ -1020,7 +981,7 @@ mod tests {
     #[test]
     fn bad_states_change_nothing() {
         let mut c = TwoDof::new(
-            reference(Interpolation::Linear),
+            reference(Scheme::Trapezoidal),
             TwoDofLimits::for_rig(30.0, 0.5),
         );
         c.start(false);
@@ -1079,7 +1040,7 @@ mod cubic_tests {
             vec![0.0; p * n],
             vec![0.0; n],
             n,
-            Interpolation::QuadraticMidpoints,
+            Scheme::HermiteSimpson,
         )
         .unwrap();
         let cubic = linear.clone().with_model(&model).unwrap();

@@ -1,7 +1,7 @@
 # pendulum-deadbeat configuration (all fields optional; these are the defaults).
 # Units: s, rad/s, V, rad. See nodes/deadbeat/src/config.rs for every field.
 #
-# Paper 2 gives no omega_n, zeta or T (SPEC §4); these are our choices:
+# Paper 2 gives no omega_n, zeta or T (docs/deadbeat.md); these are our choices:
 # T = 50 ms (50 ticks of the 1 kHz unit) and N = 16, so a disturbance settles in
 # N*T = 0.8 s; the smoothing element omega_n = 20 rad/s, zeta = 0.9 is a little
 # faster than the pre-stabilised plant's fastest poles (-10) and slow enough

@@ -56,7 +56,8 @@
 //! |α| > `fall_angle_deg` while balancing, the swing-up resumes.
 
 use nalgebra::{DMatrix, DVector, RowDVector};
-use pendulum_model::rotary::{wrap_angle, RotaryPendulum, RotaryRig};
+use pendulum_model::rotary::{RotaryPendulum, RotaryRig};
+use pendulum_model::wrap_pi;
 use pendulum_msgs::JointState;
 
 use crate::config::{BalanceMode, DeadbeatConfig};
@@ -337,7 +338,7 @@ impl DeadbeatController {
             self.next_sample = t;
         }
         self.last_time = Some(t);
-        let alpha = wrap_angle(x[1]);
+        let alpha = wrap_pi(x[1]);
         let xw = [x[0], alpha, x[2], x[3]];
         let energy = self.model.pendulum_energy(alpha, x[3]);
         let limit = self

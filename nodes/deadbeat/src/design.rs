@@ -1,4 +1,4 @@
-//! The deadbeat design (SPEC §4): pre-stabilising state feedback, the
+//! The deadbeat design (docs/deadbeat.md): pre-stabilising state feedback, the
 //! 2nd-order smoothing element, ZOH discretisation of the augmented plant, the
 //! step/pulse response sequences, and the N-step input sequences.
 //!
@@ -8,7 +8,7 @@
 //! Pre-stabilised by `V = −K x + w` with eig(A − BK) = the chosen poles.
 //! Smoothing element `G_f(s) = ωn²/(s² + 2ζωn s + ωn²)` from the deadbeat input
 //! `u` to `w`. Augmented state (dimension n + 2 = 6), balanced so that every
-//! entry carries volts or radians of comparable size (SPEC §4's numerical hint;
+//! entry carries volts or radians of comparable size (docs/deadbeat.md;
 //! the filter's rate is scaled by 1/ωn):
 //!
 //! ```text

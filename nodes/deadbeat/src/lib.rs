@@ -1,6 +1,6 @@
 //! # pendulum_deadbeat — continuous-time deadbeat control of the rotary pendulum
 //!
-//! Paper 2 (Kim, Kim, Lee) in modern terms (`/work/shared/SPEC.md` §4): the
+//! Paper 2 (Kim, Kim, Lee) in modern terms (docs/deadbeat.md): the
 //! rotary (Furuta) pendulum ([`pendulum_model::rotary`]) is pre-stabilised by
 //! state feedback with chosen poles (default the paper's (s+10)²(s²+4s+16)), a
 //! 2nd-order smoothing element `ωn²/(s²+2ζωn s+ωn²)` is put in front of its
@@ -47,7 +47,7 @@
 //! threads: time is an argument. Bad configuration or input gives a [`DeadbeatError`], never
 //! a panic.
 //!
-//! ## Choices the paper leaves open (SPEC §4)
+//! ## Choices the paper leaves open (docs/deadbeat.md)
 //!
 //! The paper gives no ωn, ζ or T. The defaults (see [`config::DeadbeatConfig`])
 //! are T = 50 ms (a multiple of the unit's 1 ms tick), ωn = 20 rad/s,

@@ -14,7 +14,8 @@
 //! innovation is wrapped to (−π, π], so α may be given modulo 2π.
 
 use nalgebra::{DMatrix, Matrix2, SMatrix, Vector2};
-use pendulum_model::rotary::{wrap_angle, RotaryPendulum};
+use pendulum_model::rotary::RotaryPendulum;
+use pendulum_model::wrap_pi;
 
 use crate::expm::zoh;
 use crate::DeadbeatError;
@@ -126,7 +127,7 @@ impl StateObserver {
                             .map_err(|e| DeadbeatError::Model(e.to_string()))?;
                     }
                 }
-                let innov = Vector2::new(y[0] - xp[0], wrap_angle(y[1] - xp[1]));
+                let innov = Vector2::new(y[0] - xp[0], wrap_pi(y[1] - xp[1]));
                 let corr = self.gain * innov;
                 [
                     xp[0] + corr[0],

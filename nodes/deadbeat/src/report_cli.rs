@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::report::{metrics, Events, Metrics, RunSeries};
 use anyhow::Context as _;
 use clap::Parser;
-use pendulum_model::rotary::wrap_angle;
+use pendulum_model::wrap_pi;
 use pendulum_msgs::JointState;
 use pendulum_plot::{Figure, Panel, Series, Style};
 use pendulum_runtime::cli as parse;
@@ -80,7 +80,7 @@ fn load(path: &Path, topics: &RigTopics) -> anyhow::Result<RunSeries> {
         if j.position.len() == 2 {
             r.t.push(j.header.stamp.as_secs_f64() - t0);
             r.arm.push(j.position[0]);
-            r.alpha.push(wrap_angle(j.position[1]));
+            r.alpha.push(wrap_pi(j.position[1]));
         }
     }
     for (_, j) in &signals {

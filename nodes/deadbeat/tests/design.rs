@@ -292,7 +292,7 @@ fn impossible_target_is_reported_and_paper_form_agrees() {
             .solve(&e, 6, target.u_ss, &Weights::default(), None)
             .unwrap();
         assert_eq!(paper.len(), 7);
-        // The output form loses about log10 cond(J_0) digits (SPEC §4's hint):
+        // The output form loses about log10 cond(J_0) digits (docs/deadbeat.md):
         // tolerance 10·cond·ε relative.
         let cond = aug.paper_j_condition(&c_arm, 6);
         let tol = 10.0 * cond * f64::EPSILON;

@@ -188,10 +188,7 @@ fn swing_up_from_hanging_is_caught_and_held() {
         .map(|k| r.t[k])
         .expect("never caught");
     let tail = &r.x[5000..];
-    let alpha = max_abs(
-        tail.iter()
-            .map(|x| pendulum_model::rotary::wrap_angle(x[1])),
-    );
+    let alpha = max_abs(tail.iter().map(|x| pendulum_model::wrap_pi(x[1])));
     let arm = max_abs(tail.iter().map(|x| x[0]));
     let arm_travel = max_abs(r.x.iter().map(|x| x[0]));
     println!(

@@ -7,7 +7,8 @@ use pendulum_deadbeat::config::{BalanceMode, DeadbeatConfig};
 use pendulum_deadbeat::{ControlMode, DeadbeatController};
 use pendulum_estimator::rotary::RotaryEstimator;
 use pendulum_estimator::EstimatorConfig;
-use pendulum_model::rotary::{wrap_angle, RotaryRig};
+use pendulum_model::rotary::RotaryRig;
+use pendulum_model::wrap_pi;
 use pendulum_msgs::rotary_io::RotaryChannelMap;
 use pendulum_msgs::{RcpCommand, Time};
 use pendulum_sim::rotary::{RotarySimConfig, RotarySimulator};
@@ -148,9 +149,9 @@ fn the_ros_loop_in_one_process() {
             let resid = max_abs(
                 r.x[1900..3000]
                     .iter()
-                    .map(|x| wrap_angle(x[1]).abs().max(x[0].abs())),
+                    .map(|x| wrap_pi(x[1]).abs().max(x[0].abs())),
             );
-            let alpha_resid = max_abs(r.x[1900..3000].iter().map(|x| wrap_angle(x[1])));
+            let alpha_resid = max_abs(r.x[1900..3000].iter().map(|x| wrap_pi(x[1])));
             let step_resid = max_abs(r.x[4000..6000].iter().map(|x| x[0] - 0.5));
             let vmax = max_abs(r.v.iter().copied());
             println!(
@@ -190,7 +191,7 @@ fn swing_up_through_the_loop() {
         .iter()
         .position(|m| *m != ControlMode::SwingUp)
         .map(|k| r.t[k]);
-    let tail = max_abs(r.x[5000..].iter().map(|x| wrap_angle(x[1])));
+    let tail = max_abs(r.x[5000..].iter().map(|x| wrap_pi(x[1])));
     println!(
         "loop swing-up: caught at {catch:?} s, last 2 s max |alpha| {tail:.2e} rad; {:?}",
         r.stats
@@ -243,7 +244,7 @@ fn model_error_is_tolerated() {
             let resid = max_abs(
                 lr.x[1900..3000]
                     .iter()
-                    .map(|x| wrap_angle(x[1]).abs().max(x[0].abs())),
+                    .map(|x| wrap_pi(x[1]).abs().max(x[0].abs())),
             );
             let step_resid = max_abs(lr.x[4000..6000].iter().map(|x| x[0] - 0.5));
             println!(

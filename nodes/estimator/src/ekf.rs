@@ -328,13 +328,8 @@ mod tests {
     /// differences (the model's own test measures the same bound).
     #[test]
     fn exact_jacobian_matches_finite_differences() {
-        let mut seed = 99u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut rng = pendulum_model::SplitMix64::new(99);
+        let mut uniform = |lo: f64, hi: f64| rng.uniform_in(lo, hi);
         for text in [builtin::SINGLE, builtin::DOUBLE, builtin::TRIPLE_TABLE2] {
             let rig = Rig::from_yaml_str(text).unwrap();
             let mut ekf = Ekf::new(&rig, EkfConfig::new(1e-3)).unwrap();
@@ -382,13 +377,8 @@ mod tests {
     /// may differ in sign) at random states of the 1-, 2- and 3-link rigs.
     #[test]
     fn block_square_is_the_dense_square() {
-        let mut seed = 5u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut rng = pendulum_model::SplitMix64::new(5);
+        let mut uniform = |lo: f64, hi: f64| rng.uniform_in(lo, hi);
         for text in [builtin::SINGLE, builtin::DOUBLE, builtin::TRIPLE_TABLE2] {
             let rig = Rig::from_yaml_str(text).unwrap();
             let mut ekf = Ekf::new(&rig, EkfConfig::new(1e-3)).unwrap();

@@ -3,7 +3,7 @@
 //!
 //! # What is identifiable
 //!
-//! With u = ÿ prescribed, the link dynamics (`pendulum_model::chain`, SPEC §1) are
+//! With u = ÿ prescribed, the link dynamics (`pendulum_model::chain`, docs/model.md) are
 //!
 //! `Sᵀ M(φ) S θ̈ = Sᵀ [g (b∘sin φ) − (b∘cos φ) u − h(φ, φ̇)] − diag(c) θ̇`,
 //! `M_ij = a_ij cos(φ_i − φ_j)`, `h_j = Σ_k a_jk sin(φ_j − φ_k) φ̇_k²`,
@@ -437,13 +437,8 @@ mod tests {
             let c = Combos::from_rig(&rig).unwrap();
             let cs = CombosS::<f64>::from_combos(&c);
             let n = rig.links.len();
-            let mut seed = 7u64;
-            let mut rnd = || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-            };
+            let mut rng = pendulum_model::SplitMix64::new(7);
+            let mut rnd = || rng.uniform_in(-1.0, 1.0);
             for _ in 0..50 {
                 let th: Vec<f64> = (0..n).map(|_| 3.0 * rnd()).collect();
                 let thd: Vec<f64> = (0..n).map(|_| 5.0 * rnd()).collect();

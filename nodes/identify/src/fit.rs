@@ -18,7 +18,7 @@
 //!   is what keeps multiple shooting out of the local minima of single shooting.
 //!
 //! Jacobians are exact derivatives of the discrete RK4 predictions: the whole segment is
-//! integrated in forward-mode dual numbers ([`crate::dual::Dual`]) seeded on s_j and p.
+//! integrated in forward-mode dual numbers ([`pendulum_model::Dual`]) seeded on s_j and p.
 //! Levenberg–Marquardt with Marquardt's diagonal scaling and Nielsen's damping update solves
 //! the normal equations densely (Cholesky).
 //!
@@ -37,12 +37,11 @@
 //! others are then conditional on the fixed values ([`FitReport::fixed`]).
 
 use nalgebra::{DMatrix, DVector};
-use pendulum_model::{Scalar, MAX_LINKS};
+use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
 use crate::combos::{Combos, CombosS, ParamKind};
 use crate::data::Experiment;
-use crate::dual::Dual;
 use crate::IdentError;
 
 /// Settings of [`identify`].

@@ -8,7 +8,7 @@
 //!   back to a rig file (a documented convention for what is not identifiable).
 //! * [`data`]: experiments from recordings (`rcp/sample` encoder counts, `rcp/command` inputs).
 //! * [`fit`]: simulation output error by multiple shooting, Levenberg–Marquardt with exact
-//!   Jacobians (forward-mode dual numbers, [`dual`], through the RK4 steps), standard errors and
+//!   Jacobians (forward-mode dual numbers, [`pendulum_model::Dual`], through the RK4 steps), standard errors and
 //!   95 % intervals from the Jacobian at the optimum, per-experiment identifiability, refusal
 //!   of parameters the data do not excite.
 //! * [`validate`]: open-loop replay of a held-out run on a model, and when it parts from the
@@ -60,7 +60,6 @@
 pub mod cli;
 pub mod combos;
 pub mod data;
-pub mod dual;
 pub mod excite;
 pub mod fit;
 pub mod node;

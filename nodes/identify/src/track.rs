@@ -11,11 +11,10 @@
 //! Friction is kept ≥ 0.
 
 use nalgebra::{DMatrix, DVector};
-use pendulum_model::{Scalar, MAX_LINKS};
+use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
 use crate::combos::{Combos, CombosS};
-use crate::dual::Dual;
 use crate::IdentError;
 
 /// Seeds: θ0, θ̇0 and c for up to [`MAX_LINKS`] links.

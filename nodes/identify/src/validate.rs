@@ -2,12 +2,11 @@
 //! recorded start and is compared with the recorded angles — paper 1's measure (how long the
 //! feedforward-only run follows the computation).
 
-use pendulum_model::{Scalar, MAX_LINKS};
+use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
 use crate::combos::{Combos, CombosS};
 use crate::data::Experiment;
-use crate::dual::Dual;
 use crate::IdentError;
 
 /// Result of [`validate`].

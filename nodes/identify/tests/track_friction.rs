@@ -32,17 +32,8 @@ fn tracks_a_drifting_friction() {
     .unwrap();
     let mut x = [0.0; 2 * MAX_LINKS];
     x[0] = -std::f64::consts::PI;
-    let mut seed = 12345u64;
-    let mut gauss = move || {
-        let mut u = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    };
+    let mut rng = pendulum_model::SplitMix64::new(12345);
+    let mut gauss = move || rng.normal();
     let mut worst_after_10s: f64 = 0.0;
     let mut last = None;
     for k in 0..50_000 {

@@ -1,6 +1,6 @@
 //! The N-link pendulum on a cart driven by a prescribed cart acceleration.
 //!
-//! # Derivation (general N, SPEC §1)
+//! # Derivation (general N, docs/model.md)
 //!
 //! Absolute link angles φ = S θ (S lower-triangular ones, φ_i = θ_1 + … + θ_i).
 //! A point at distance s along link i sits at
@@ -24,7 +24,7 @@
 //! `(Sᵀ M S) θ̈ = Sᵀ [g (b∘sin φ) − (b∘cos φ) u − h] − diag(c) θ̇`.
 //!
 //! `(Sᵀ v)_i = Σ_{j≥i} v_j`, which reproduces paper 1's n_i and (with the
-//! SPEC's h7 correction) r_i.
+//! h7 correction of docs/model.md) r_i.
 
 use std::fmt;
 use std::str::FromStr;

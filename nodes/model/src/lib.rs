@@ -1,7 +1,7 @@
 //! # pendulum_model
 //!
 //! Pure-math models of the N-link (N = 1..=5) inverted pendulum on a cart
-//! (paper 1: Choi, Ju, Jeong, Lee 2022; `/work/shared/SPEC.md` §1), rig files,
+//! (paper 1: Choi, Ju, Jeong, Lee 2022; docs/model.md), rig files,
 //! integrators, linearisation and continuous-time LQR. No I/O except reading a
 //! rig file, no clocks, no threads; bad input gives errors (or NaN where
 //! documented), never panics.
@@ -44,14 +44,17 @@
 #![warn(missing_docs)]
 
 pub mod ad;
+pub mod angle;
 pub mod chain;
 pub mod integrate;
 pub mod interp;
 pub mod lqr;
 pub mod rig;
+pub mod rng;
 pub mod rotary;
 
 pub use ad::{Dual, Dual2, Scalar};
+pub use angle::{wrap_deg, wrap_pi};
 pub use chain::{
     AccelDerivatives, AccelGradient, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS,
 };
@@ -62,4 +65,5 @@ pub use integrate::{
 pub use interp::Scheme;
 pub use lqr::{care, care_residual, lqr, CareSolution, LqrError, LqrGain};
 pub use rig::{CartLimits, LinkParams, Rig, RigError, Sensors, MAX_LINKS};
+pub use rng::SplitMix64;
 pub use rotary::{RotaryError, RotaryPendulum, RotaryRig};

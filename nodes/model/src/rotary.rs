@@ -1,5 +1,5 @@
 //! Rotary (Furuta) inverted pendulum driven by a DC motor (paper 2: Kim, Kim,
-//! Lee; `/work/shared/SPEC.md` §5), rig files for it, energy and linearisation.
+//! Lee; docs/model.md), rig files for it, energy and linearisation.
 //!
 //! ## Coordinates and state
 //!
@@ -547,16 +547,6 @@ pub fn is_rotary_rig_file(path: impl AsRef<Path>) -> bool {
     std::fs::read_to_string(path).is_ok_and(|t| is_rotary_rig_text(&t))
 }
 
-/// Wraps an angle to (−π, π] \[rad\] (NaN stays NaN).
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(std::f64::consts::TAU);
-    if w > std::f64::consts::PI {
-        w - std::f64::consts::TAU
-    } else {
-        w
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -720,12 +710,5 @@ mod tests {
         assert!(!is_rotary_rig_text(crate::rig::builtin::SINGLE));
         assert!(!is_rotary_rig_text("motor: 3"));
         assert!(!is_rotary_rig_text(": not yaml ["));
-    }
-
-    #[test]
-    fn wrap() {
-        assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
-        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-15);
-        assert!((wrap_angle(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-12);
     }
 }

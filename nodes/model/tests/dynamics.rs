@@ -230,8 +230,8 @@ fn double_matches_hand_derivation() {
     println!("double vs hand derivation: worst relative diff {worst:.2e}");
 }
 
-/// Paper 1, eq. (1)–(2), transcribed from the seed text with the SPEC's
-/// correction g·h7·sin(θ1+θ2) (printed: g·h9·…) in r1 and r2.
+/// Paper 1, eq. (1)–(2), transcribed from the seed text with the
+/// correction of docs/model.md, g·h7·sin(θ1+θ2) (printed: g·h9·…) in r1 and r2.
 fn triple_paper(
     p: &[pendulum_model::LinkParams],
     g: f64,

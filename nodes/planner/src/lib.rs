@@ -1,6 +1,6 @@
 //! # pendulum_planner
 //!
-//! Trajectory planning for the N-link cart pendulum (SPEC §2–§3, paper 1 eq. 4–6):
+//! Trajectory planning for the N-link cart pendulum (docs/planning.md, paper 1 eq. 4–6):
 //! transitions between any two rest equilibria by direct collocation
 //! ([`collocation`]: Hermite–Simpson or trapezoidal, free final time) solved by a sparse
 //! SQP ([`sqp`]: QP sub-problems by a warm-started primal-dual active-set method on one

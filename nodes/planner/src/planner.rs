@@ -25,7 +25,7 @@
 //!
 //! The result names the start (pattern, guess) that won and lists every start's outcome.
 
-use pendulum_model::{CartLimits, CartPendulum, Equilibrium, Rig};
+use pendulum_model::{CartLimits, CartPendulum, Equilibrium, Rig, SplitMix64};
 use serde::{Deserialize, Serialize};
 
 use nalgebra::DVector;
@@ -329,28 +329,17 @@ pub fn direction_patterns(turning: usize) -> Vec<Vec<i8>> {
         .collect()
 }
 
-/// xorshift64* in [0, 1).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Smooth initial guess: angles by a cosine blend from start to target (with rates
 /// consistent with it), a cart that does not move, u = 0. With `rng`, each link gets a
 /// random sinusoidal detour (amplitude up to 1 rad) and the cart a random excursion.
-fn initial_guess(tr: &Transcription, t: f64, rng: Option<&mut Rng>) -> Vec<f64> {
+fn initial_guess(tr: &Transcription, t: f64, rng: Option<&mut SplitMix64>) -> Vec<f64> {
     let (a, b) = tr.boundary();
     let (a, b) = (a.to_vec(), b.to_vec());
     let n = tr.model().n_links();
     let (amp, yamp) = match rng {
         Some(r) => (
-            (0..n).map(|_| 2.0 * r.next() - 1.0).collect::<Vec<_>>(),
-            0.6 * (r.next() - 0.5) * tr.limits().position,
+            (0..n).map(|_| r.uniform_in(-1.0, 1.0)).collect::<Vec<_>>(),
+            0.3 * r.uniform_in(-1.0, 1.0) * tr.limits().position,
         ),
         None => (vec![0.0; n], 0.0),
     };
@@ -578,7 +567,7 @@ pub fn plan_checked(
         Some(d) => vec![d.clone()],
         None => direction_patterns(turning_links(&from, &to)),
     };
-    let mut rng = Rng(req.seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut rng = SplitMix64::new(req.seed);
     let mut starts = Vec::new();
     let mut best: Option<(usize, Transcription, SqpResult, Vec<i8>)> = None;
     let mut total_iter = 0usize;

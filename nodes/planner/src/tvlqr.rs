@@ -1,4 +1,4 @@
-//! Time-varying LQ gains along a plan (SPEC §3): linearise along (x*(t), u*(t)) with the
+//! Time-varying LQ gains along a plan (docs/planning.md): linearise along (x*(t), u*(t)) with the
 //! exact Jacobian ([`CartPendulum::jacobian`], forward-mode AD), integrate the Riccati
 //! differential equation `−Ṗ = AᵀP + PA − P B R⁻¹ Bᵀ P + Q` backwards from
 //! P(T) = the infinite-horizon LQR solution at the target equilibrium with the adaptive
@@ -72,7 +72,7 @@ impl LqWeights {
         Ok(w)
     }
 
-    /// 200 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1. SPEC §3: with R = 1 a
+    /// 200 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1. docs/planning.md: with R = 1 a
     /// +5 % error on m3 diverged after a fast swing-up, with R = 0.1 it passed. Measured
     /// (`pendulum sweep` with its defaults: 200 runs at ±5 % parameter error, ±1° start,
     /// 1 count noise; on the swing-up plan of swingup-sim: R = 0.1, 100 intervals,

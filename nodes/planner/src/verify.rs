@@ -5,7 +5,7 @@
 //! atol 1e-12), interval by interval (the input is smooth inside each interval), from the
 //! planned start state. The state error ‖x_sim(t_j) − x*(t_j)‖∞ at every plan point is
 //! reported; the open-loop replay of an unstable plant drifts, so only the error within
-//! [`VerifyOptions::window`] is judged (SPEC §2).
+//! [`VerifyOptions::window`] is judged (docs/planning.md).
 
 use nalgebra::DVector;
 use pendulum_model::{dopri5_at, CartPendulum, Dopri5Options, IntegrateError};

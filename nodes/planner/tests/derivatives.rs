@@ -32,13 +32,8 @@ fn transcription(rig: &str, scheme: Scheme, fractions: &[f64]) -> Transcription 
 
 /// Deterministic pseudo-random point.
 fn point(tr: &Transcription) -> (Vec<f64>, Vec<f64>) {
-    let mut s = 12345u64;
-    let mut r = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = pendulum_model::SplitMix64::new(12345);
+    let mut r = || rng.uniform() - 0.5;
     let mut z: Vec<f64> = (0..tr.n()).map(|_| 2.0 * r()).collect();
     z[tr.idx_t()] = 1.7;
     for j in 0..tr.points() {

@@ -1,4 +1,4 @@
-//! MCAP recordings of the pendulum topics, as ROS 2 tools read them (SPEC §8), the recorder
+//! MCAP recordings of the pendulum topics, as ROS 2 tools read them (docs/recording.md), the recorder
 //! node that makes them, and the tools to check and repair them. No DDS, no clock: time is
 //! passed in, and the node writes to the sink it is given.
 //!

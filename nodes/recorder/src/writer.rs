@@ -1,4 +1,4 @@
-//! [`BagWriter`]: an MCAP file in the ROS 2 form (SPEC §8), written with a bounded loss on
+//! [`BagWriter`]: an MCAP file in the ROS 2 form (docs/recording.md), written with a bounded loss on
 //! a kill.
 
 use std::collections::BTreeMap;

@@ -55,7 +55,6 @@ use pendulum_msgs::{DiagnosticStatus, Header, JointState, RcpCommand, RcpSample,
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod node;
-pub mod rng;
 pub mod rotary;
 pub mod watchdog;
 
@@ -327,7 +326,7 @@ pub struct Simulator {
     enabled: bool,
     watchdog: Watchdog,
     stats: SimStats,
-    rng: rng::SplitMix64,
+    rng: pendulum_model::SplitMix64,
     names: Vec<String>,
 }
 
@@ -372,7 +371,7 @@ impl Simulator {
             enabled: true,
             watchdog: Watchdog::new(cfg.watchdog_ticks),
             stats: SimStats::default(),
-            rng: rng::SplitMix64::new(cfg.seed),
+            rng: pendulum_model::SplitMix64::new(cfg.seed),
             names,
             model,
             cfg,
@@ -544,7 +543,7 @@ pub(crate) fn report_stats(s: &SimStats, time: f64, latched: bool, r: &mut Repor
 
 /// Encoder reading of a continuous position in counts: additive Gaussian noise of std `noise`
 /// counts, rounding, and the wrap-around of a 32-bit hardware counter.
-pub(crate) fn quantise(rng: &mut rng::SplitMix64, counts: f64, noise: f64) -> i32 {
+pub(crate) fn quantise(rng: &mut pendulum_model::SplitMix64, counts: f64, noise: f64) -> i32 {
     let c = if noise > 0.0 {
         counts + noise * rng.normal()
     } else {

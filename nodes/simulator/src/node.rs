@@ -62,7 +62,7 @@ impl Plant {
             )));
         }
         let rig = if s.param_error > 0.0 {
-            let mut g = crate::rng::SplitMix64::new(s.param_seed);
+            let mut g = pendulum_model::SplitMix64::new(s.param_seed);
             let p = s.rig.perturbed(s.param_error, || g.uniform());
             p.validate()
                 .map_err(|e| SimError::Config(format!("perturbed rig: {e}")))?;

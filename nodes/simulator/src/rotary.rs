@@ -18,7 +18,7 @@ use pendulum_msgs::{Header, JointState, RcpCommand, RcpSample, Time};
 use pendulum_runtime::Report;
 
 use crate::{
-    check_timing, quantise, rng, take_commands, SimError, SimStats, TickOutput, Watchdog,
+    check_timing, quantise, take_commands, SimError, SimStats, TickOutput, Watchdog,
     DEFAULT_WATCHDOG_TICKS,
 };
 
@@ -68,7 +68,7 @@ pub struct RotarySimulator {
     enabled: bool,
     watchdog: Watchdog,
     stats: SimStats,
-    rng: rng::SplitMix64,
+    rng: pendulum_model::SplitMix64,
     kick: f64,
 }
 
@@ -89,7 +89,7 @@ impl RotarySimulator {
         Ok(RotarySimulator {
             arm_cpr: rig.sensors.arm_counts_per_rev as f64,
             pend_cpr: rig.sensors.pendulum_counts_per_rev as f64,
-            rng: rng::SplitMix64::new(cfg.seed),
+            rng: pendulum_model::SplitMix64::new(cfg.seed),
             watchdog: Watchdog::new(cfg.watchdog_ticks),
             model,
             cfg,

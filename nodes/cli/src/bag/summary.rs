@@ -126,16 +126,6 @@ pub fn joint(js: &JointState, name: &str) -> Option<usize> {
     js.name.iter().position(|n| n == name)
 }
 
-/// Angle [rad] to degrees wrapped into (−180°, 180°].
-pub fn wrapped_deg(rad: f64) -> f64 {
-    let d = rad.to_degrees().rem_euclid(360.0);
-    if d > 180.0 {
-        d - 360.0
-    } else {
-        d
-    }
-}
-
 /// The last state.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct FinalState {
@@ -315,7 +305,11 @@ pub fn summarise(
         if let Some(first) = states.first() {
             for name in first.name.iter().filter(|n| n.starts_with("theta")) {
                 let v = max_abs(states.iter().filter(settled).filter_map(|js| {
-                    joint(js, name).and_then(|i| js.position.get(i).map(|&p| wrapped_deg(p)))
+                    joint(js, name).and_then(|i| {
+                        js.position
+                            .get(i)
+                            .map(|&p| pendulum_model::wrap_deg(p.to_degrees()))
+                    })
                 }));
                 if let Some(v) = v {
                     s.max_abs_theta_deg_after_settle.insert(name.clone(), v);
@@ -547,16 +541,6 @@ pub fn to_text(s: &Summary) -> String {
 mod tests {
     use super::*;
     use pendulum_msgs::{Header, Time};
-
-    #[test]
-    fn angles_wrap_into_plus_minus_180() {
-        assert!(
-            (wrapped_deg(2.0 * std::f64::consts::PI + 0.01) - 0.01f64.to_degrees()).abs() < 1e-9
-        );
-        assert!((wrapped_deg(-0.5) + 0.5f64.to_degrees()).abs() < 1e-9);
-        assert_eq!(wrapped_deg(std::f64::consts::PI), 180.0);
-        assert!((wrapped_deg(-std::f64::consts::PI) - 180.0).abs() < 1e-9);
-    }
 
     #[test]
     fn rms_error_matches_by_stamp_and_name() {

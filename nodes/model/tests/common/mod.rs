@@ -19,18 +19,14 @@ pub fn triple(friction: bool) -> CartPendulum {
     CartPendulum::new(&rig).unwrap()
 }
 
-/// Small deterministic PRNG (xorshift64*), uniform in [lo, hi).
-pub struct Rng(u64);
+/// The model's seeded generator, uniform in (lo, hi).
+pub struct Rng(pendulum_model::SplitMix64);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Rng(seed.max(1))
+        Rng(pendulum_model::SplitMix64::new(seed))
     }
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let v = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-        lo + (hi - lo) * (v as f64 / (1u64 << 53) as f64)
+        self.0.uniform_in(lo, hi)
     }
 }

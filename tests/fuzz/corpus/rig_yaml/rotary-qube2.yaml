@@ -2,7 +2,7 @@
 #
 # Sources: the parameter set of Quanser's QUBE-Servo 2 rotary-pendulum course
 # material (qube2_rotpen_param.m / QUBE-Servo 2 User Manual), as quoted in
-# /work/shared/SPEC.md §5: R_m = 8.4 ohm, k_t = k_m = 0.042, arm 0.095 kg /
+# docs/model.md: R_m = 8.4 ohm, k_t = k_m = 0.042, arm 0.095 kg /
 # 0.085 m, pendulum 0.024 kg / 0.129 m, damping 0.0015 / 0.0005. The rotor
 # inertia 4.0e-6 kg m^2 and the hub 0.0106 kg, radius 0.0111 m
 # (J_h = m r^2 / 2 = 6.5e-7 kg m^2) are that manual's too. Rod inertias are the

@@ -1,5 +1,5 @@
 # Triple inverted pendulum on a cart: paper 1 (Choi, Ju, Jeong, Lee 2022), Table 2, SI units.
-# See /work/shared/SPEC.md section 1.
+# See docs/model.md.
 name: triple-table2
 gravity: 9.81            # m/s^2
 links:                   # from the cart upwards

@@ -1,5 +1,6 @@
-//! A small deterministic noise source (SplitMix64 + Box–Muller): the same seed gives the same
-//! noise on every machine, which lockstep replays need. Not for cryptography.
+//! The project's one seeded random number generator (SplitMix64, normals by Box–Muller): the
+//! same seed gives the same numbers on every machine, which lockstep replays, sweeps and
+//! randomised tests need. Not for cryptography.
 
 /// SplitMix64 generator.
 #[derive(Debug, Clone)]
@@ -29,6 +30,11 @@ impl SplitMix64 {
     /// Uniform in (0, 1).
     pub fn uniform(&mut self) -> f64 {
         ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// Uniform in (lo, hi).
+    pub fn uniform_in(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
     }
 
     /// Standard normal.
