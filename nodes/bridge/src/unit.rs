@@ -31,7 +31,7 @@
 //! * `adc[6]`: applied BLDC duty monitor, code = 2048 + round(2047·d) (2048 = zero/disabled).
 //! * `adc[7]`: motor current sense (DRV8301 amplifier), code = 2048 + round(2047·i/20 A).
 
-use pendulum_model::Rig;
+use pendulum_model::{Rig, Sensors};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_runtime::stats::Histogram;
 
@@ -120,8 +120,7 @@ pub struct Received {
 pub struct VirtualUnit {
     plant: DrivenPlant,
     cfg: UnitConfig,
-    counts_per_metre: f64,
-    counts_per_rev: Vec<f64>,
+    sensors: Sensors,
     k: u64,
     seq: u32,
     active: Option<CommandFrame>,
@@ -173,13 +172,7 @@ impl VirtualUnit {
             .map_err(|e| PlantError::Param(e.to_string()))?;
         Ok(VirtualUnit {
             plant: DrivenPlant::new(rig, drive, x0)?,
-            counts_per_metre: rig.sensors.cart_counts_per_metre,
-            counts_per_rev: rig
-                .sensors
-                .link_counts_per_rev
-                .iter()
-                .map(|&c| c as f64)
-                .collect(),
+            sensors: rig.sensors.clone(),
             k: 0,
             seq: 0,
             active: None,
@@ -377,7 +370,7 @@ impl VirtualUnit {
         }
         self.history.push_back((self.seq, t_us));
         let x = self.plant.state();
-        let n = self.counts_per_rev.len();
+        let n = self.sensors.link_counts_per_rev.len();
         let map = &self.cfg.channels;
         let mut s = SampleFrame {
             sequence: self.seq,
@@ -388,10 +381,9 @@ impl VirtualUnit {
             ..SampleFrame::default()
         };
         s.encoder[map.cart_encoder] =
-            ((x[0] - map.cart_zero_m) * self.counts_per_metre).round() as i64 as i32;
+            self.sensors.cart_counts(x[0], map.cart_zero_m).round() as i64 as i32;
         for i in 0..n {
-            let c =
-                (x[1 + i] - map.link_zero_rad[i]) * self.counts_per_rev[i] / std::f64::consts::TAU;
+            let c = self.sensors.link_counts(i, x[1 + i], map.link_zero_rad[i]);
             s.encoder[map.link_encoders[i]] = c.round() as i64 as i32;
         }
         s.adc = [2048; 8];

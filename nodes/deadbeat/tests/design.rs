@@ -400,11 +400,21 @@ fn digital_design_checked_by_rk4_between_ticks() {
         let u = s.u.get(k).copied().unwrap_or(0.0);
         let v = -(aug.k.columns(0, 4) * x.rows(0, 4))[0] + x[4];
         for _ in 0..20 {
-            let k1 = f(&x, v, u);
-            let k2 = f(&(&x + &k1 * (0.5 * h)), v, u);
-            let k3 = f(&(&x + &k2 * (0.5 * h)), v, u);
-            let k4 = f(&(&x + &k3 * h), v, u);
-            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+            let x0: [f64; 6] = std::array::from_fn(|i| x[i]);
+            let mut x1 = x0;
+            pendulum_model::integrate::rk4(
+                |xs: &[f64; 6], k: &mut [f64; 6]| -> Result<(), ()> {
+                    let d = f(&DVector::from_column_slice(xs), v, u);
+                    k.copy_from_slice(d.as_slice());
+                    Ok(())
+                },
+                &x0,
+                6,
+                h,
+                &mut x1,
+            )
+            .unwrap();
+            x.copy_from_slice(&x1);
             if tick >= n * 50 {
                 worst = worst.max(x.norm() / e.norm());
             }

@@ -17,7 +17,7 @@
 //! of the rig's link count (2N+2 states, N+1 measurements), so a step allocates nothing.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use pendulum_model::{CartPendulum, Rig, Rk4Workspace};
+use pendulum_model::{CartPendulum, Rig};
 
 use crate::EstimatorError;
 
@@ -94,7 +94,6 @@ impl Filter {
 
 /// Scratch of the prediction's RK4 step (state with ∫y appended, length 2N+3).
 struct Rk4Scratch {
-    ws: Rk4Workspace,
     full: Vec<f64>,
     next: Vec<f64>,
 }
@@ -174,7 +173,7 @@ impl<const N: usize, const M: usize, const K: usize> Fixed<N, M, K> {
         let f = SMatrix::<f64, M, M>::identity() + a * ts + Self::square(&a) * (0.5 * ts * ts);
         rk.full[..M].copy_from_slice(self.z.as_slice());
         rk.full[M] = 0.0;
-        if pendulum_model::rk4_step_into(model, &rk.full, u, ts, &mut rk.ws, &mut rk.next).is_ok()
+        if pendulum_model::rk4_step_into(model, &rk.full, u, ts, &mut rk.next).is_ok()
             && rk.next.iter().all(|v| v.is_finite())
         {
             self.z.copy_from_slice(&rk.next[..M]);
@@ -271,7 +270,6 @@ impl Ekf {
             .ok_or_else(|| EstimatorError::Config(format!("EKF for {n} links: 1..=5")))?;
         Ok(Ekf {
             rk: Rk4Scratch {
-                ws: Rk4Workspace::new(model.state_dim()),
                 full: vec![0.0; model.state_dim()],
                 next: vec![0.0; model.state_dim()],
             },

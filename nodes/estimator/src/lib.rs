@@ -43,7 +43,7 @@
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, RowVector3, Vector3};
-use pendulum_model::{Rig, MAX_LINKS};
+use pendulum_model::{Rig, Sensors, MAX_LINKS};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{JointState, RcpCommand, RcpSample};
 
@@ -185,8 +185,7 @@ impl KinematicObserver {
 /// The estimator of one rig.
 pub struct Estimator {
     map: ChannelMap,
-    counts_per_metre: f64,
-    counts_per_rev: Vec<f64>,
+    sensors: Sensors,
     period_us: f64,
     last_counts: Option<Vec<i32>>,
     unwrapped: Vec<i64>,
@@ -255,13 +254,7 @@ impl Estimator {
             )?),
         };
         Ok(Estimator {
-            counts_per_metre: rig.sensors.cart_counts_per_metre,
-            counts_per_rev: rig
-                .sensors
-                .link_counts_per_rev
-                .iter()
-                .map(|&c| c as f64)
-                .collect(),
+            sensors: rig.sensors.clone(),
             period_us: 1e6 * ts,
             last_counts: None,
             unwrapped: vec![0; n + 1],
@@ -287,10 +280,13 @@ impl Estimator {
     /// Measured (quantised, unfiltered) positions of a sample into `p`: [y m, θ1 rad, …],
     /// given the unwrapped counts.
     fn positions_into(&self, p: &mut [f64]) {
-        p[0] = self.map.cart_zero_m + self.unwrapped[0] as f64 / self.counts_per_metre;
+        p[0] = self
+            .sensors
+            .cart_position(self.unwrapped[0] as f64, self.map.cart_zero_m);
         for (i, (&c, p)) in self.unwrapped[1..].iter().zip(&mut p[1..]).enumerate() {
-            *p = self.map.link_zero_rad[i]
-                + c as f64 * std::f64::consts::TAU / self.counts_per_rev[i];
+            *p = self
+                .sensors
+                .link_angle(i, c as f64, self.map.link_zero_rad[i]);
         }
     }
 

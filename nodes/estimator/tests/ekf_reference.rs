@@ -5,7 +5,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use pendulum_estimator::{Ekf, EkfConfig};
-use pendulum_model::{CartPendulum, Rig, Rk4Workspace};
+use pendulum_model::{CartPendulum, Rig};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{RcpCommand, Time};
 use pendulum_sim::{SimConfig, Simulator};
@@ -19,7 +19,6 @@ struct Reference {
     p: DMatrix<f64>,
     q: DMatrix<f64>,
     r: DMatrix<f64>,
-    ws: Rk4Workspace,
     full: Vec<f64>,
     next: Vec<f64>,
     initialised: bool,
@@ -52,7 +51,6 @@ impl Reference {
                 var(std::f64::consts::TAU / rig.sensors.link_counts_per_rev[i] as f64);
         }
         Reference {
-            ws: Rk4Workspace::new(model.state_dim()),
             full: vec![0.0; model.state_dim()],
             next: vec![0.0; model.state_dim()],
             model,
@@ -93,15 +91,7 @@ impl Reference {
             let f = DMatrix::identity(m, m) + &a * ts + &a * &a * (0.5 * ts * ts);
             self.full[..m].copy_from_slice(self.z.as_slice());
             self.full[m] = 0.0;
-            if pendulum_model::rk4_step_into(
-                &self.model,
-                &self.full,
-                u,
-                ts,
-                &mut self.ws,
-                &mut self.next,
-            )
-            .is_ok()
+            if pendulum_model::rk4_step_into(&self.model, &self.full, u, ts, &mut self.next).is_ok()
                 && self.next.iter().all(|v| v.is_finite())
             {
                 self.z.copy_from_slice(&self.next[..m]);

@@ -391,34 +391,17 @@ impl<S: Scalar> CombosS<S> {
     /// matrix lost positive definiteness on the way.
     pub fn rk4(&self, x: &mut [S; 2 * MAX_LINKS], u: f64, h: f64) -> bool {
         let n = self.n;
-        let z = S::cst(0.0);
-        let f = |x: &[S; 2 * MAX_LINKS], k: &mut [S; 2 * MAX_LINKS]| -> bool {
+        let f = |x: &[S; 2 * MAX_LINKS], k: &mut [S; 2 * MAX_LINKS]| -> Result<(), ()> {
             let (pos, vel) = k.split_at_mut(n);
             pos.copy_from_slice(&x[n..2 * n]);
-            self.accelerations(&x[..n], &x[n..2 * n], u, &mut vel[..n])
+            if self.accelerations(&x[..n], &x[n..2 * n], u, &mut vel[..n]) {
+                Ok(())
+            } else {
+                Err(())
+            }
         };
-        let mut k1 = [z; 2 * MAX_LINKS];
-        let mut k2 = k1;
-        let mut k3 = k1;
-        let mut k4 = k1;
-        let mut t = *x;
-        let mut ok = f(x, &mut k1);
-        for i in 0..2 * n {
-            t[i] = x[i] + k1[i] * (0.5 * h);
-        }
-        ok &= f(&t, &mut k2);
-        for i in 0..2 * n {
-            t[i] = x[i] + k2[i] * (0.5 * h);
-        }
-        ok &= f(&t, &mut k3);
-        for i in 0..2 * n {
-            t[i] = x[i] + k3[i] * h;
-        }
-        ok &= f(&t, &mut k4);
-        for i in 0..2 * n {
-            x[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
-        }
-        ok
+        let x0 = *x;
+        pendulum_model::integrate::rk4(f, &x0, 2 * n, h, x).is_ok()
     }
 }
 

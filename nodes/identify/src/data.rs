@@ -190,16 +190,17 @@ impl Experiment {
         let cart: Vec<f64> = samples
             .iter()
             .map(|s| {
-                channels.cart_zero_m
-                    + s.encoder[channels.cart_encoder] as f64 / sensors.cart_counts_per_metre
+                sensors.cart_position(
+                    s.encoder[channels.cart_encoder] as f64,
+                    channels.cart_zero_m,
+                )
             })
             .collect();
         for s in samples {
             let row: Vec<f64> = (0..n)
                 .map(|i| {
-                    s.encoder[channels.link_encoders[i]] as f64 * std::f64::consts::TAU
-                        / counts_per_rev[i] as f64
-                        + channels.link_zero_rad[i]
+                    let counts = s.encoder[channels.link_encoders[i]] as f64;
+                    sensors.link_angle(i, counts, channels.link_zero_rad[i])
                 })
                 .collect();
             theta.push(row);

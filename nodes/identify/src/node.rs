@@ -177,11 +177,9 @@ impl FrictionMonitorNode {
         (0..n)
             .map(|i| {
                 let counts = *s.encoder.get(*self.map.link_encoders.get(i)?)?;
-                let per_rev = *self.rig.sensors.link_counts_per_rev.get(i)? as f64;
-                Some(
-                    counts as f64 * std::f64::consts::TAU / per_rev
-                        + self.map.link_zero_rad.get(i).copied().unwrap_or(0.0),
-                )
+                let zero = self.map.link_zero_rad.get(i).copied().unwrap_or(0.0);
+                let theta = self.rig.sensors.link_angle(i, counts as f64, zero);
+                theta.is_finite().then_some(theta)
             })
             .collect()
     }

@@ -3,44 +3,59 @@
 
 use nalgebra::DVector;
 
+use crate::ad::Scalar;
 use crate::chain::{CartPendulum, ModelError};
 
-/// Scratch buffers for [`rk4_step_into`] (allocate once, reuse every step).
-#[derive(Debug, Clone)]
-pub struct Rk4Workspace {
-    k: [Vec<f64>; 4],
-    tmp: Vec<f64>,
-}
-
-impl Rk4Workspace {
-    /// Buffers for a state of dimension `dim` (2N+3 for the cart pendulum).
-    pub fn new(dim: usize) -> Self {
-        Self {
-            k: std::array::from_fn(|_| vec![0.0; dim]),
-            tmp: vec![0.0; dim],
+/// One classic RK4 step of the autonomous ODE ẋ = f(x) with the input held over the step:
+/// the project's one RK4. `f(x, k)` writes ẋ at `x` into `k`; an error from it ends the
+/// step (and is returned, `out` then unspecified). Generic over the scalar (`f64` for
+/// simulation, dual numbers for the identification's exact Jacobians) and over the array
+/// size D; only the first `len` entries (≤ D) are integrated, the rest of `out` is copied
+/// from `x`, so a fixed array can hold a smaller state. Allocation-free; dt \[s\].
+#[inline]
+pub fn rk4<S: Scalar, const D: usize, E>(
+    mut f: impl FnMut(&[S; D], &mut [S; D]) -> Result<(), E>,
+    x: &[S; D],
+    len: usize,
+    dt: f64,
+    out: &mut [S; D],
+) -> Result<(), E> {
+    let len = len.min(D);
+    let z = S::cst(0.0);
+    let (mut k1, mut k2, mut k3, mut k4) = ([z; D], [z; D], [z; D], [z; D]);
+    let mut tmp = *x;
+    // Stage state x + c·k.
+    let stage = |tmp: &mut [S; D], c: f64, k: &[S; D]| {
+        for i in 0..len {
+            tmp[i] = x[i] + k[i] * c;
         }
+    };
+    f(x, &mut k1)?;
+    stage(&mut tmp, 0.5 * dt, &k1);
+    f(&tmp, &mut k2)?;
+    stage(&mut tmp, 0.5 * dt, &k2);
+    f(&tmp, &mut k3)?;
+    stage(&mut tmp, dt, &k3);
+    f(&tmp, &mut k4)?;
+    let w = dt / 6.0;
+    *out = *x;
+    for i in 0..len {
+        out[i] = x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * w;
     }
+    Ok(())
 }
 
-/// One classic RK4 step of the cart pendulum, input u [m/s^2] held constant
-/// over the step (zero-order hold), step dt \[s\]. Allocation-free; `x` and `out`
-/// have length 2N+3, `ws` was made with that dimension (else an error).
+/// One classic RK4 step ([`rk4`]) of the cart pendulum, input u \[m/s²\] held constant over
+/// the step (zero-order hold), step dt \[s\]. Allocation-free; `x` and `out` have length
+/// 2N+3 (else an error).
 pub fn rk4_step_into(
     model: &CartPendulum,
     x: &[f64],
     u: f64,
     dt: f64,
-    ws: &mut Rk4Workspace,
     out: &mut [f64],
 ) -> Result<(), ModelError> {
     let d = model.state_dim();
-    if ws.tmp.len() != d {
-        return Err(ModelError::WrongLength {
-            what: "Rk4Workspace",
-            expected: d,
-            got: ws.tmp.len(),
-        });
-    }
     if x.len() != d || out.len() != d {
         return Err(ModelError::WrongLength {
             what: if x.len() != d { "x" } else { "out" },
@@ -50,11 +65,11 @@ pub fn rk4_step_into(
     }
     // The link count N and the state dimension D = 2N+3 as constants: fixed-size stages.
     match model.n_links() {
-        1 => rk4_fixed::<1, 5>(model, x, u, dt, ws, out),
-        2 => rk4_fixed::<2, 7>(model, x, u, dt, ws, out),
-        3 => rk4_fixed::<3, 9>(model, x, u, dt, ws, out),
-        4 => rk4_fixed::<4, 11>(model, x, u, dt, ws, out),
-        _ => rk4_fixed::<5, 13>(model, x, u, dt, ws, out),
+        1 => rk4_fixed::<1, 5>(model, x, u, dt, out),
+        2 => rk4_fixed::<2, 7>(model, x, u, dt, out),
+        3 => rk4_fixed::<3, 9>(model, x, u, dt, out),
+        4 => rk4_fixed::<4, 11>(model, x, u, dt, out),
+        _ => rk4_fixed::<5, 13>(model, x, u, dt, out),
     }
 }
 
@@ -66,67 +81,36 @@ fn rk4_fixed<const N: usize, const D: usize>(
     x: &[f64],
     u: f64,
     dt: f64,
-    ws: &mut Rk4Workspace,
     out: &mut [f64],
 ) -> Result<(), ModelError> {
-    let [k1, k2, k3, k4] = &mut ws.k;
-    let (Some(x), Some(out), Some(k1), Some(k2), Some(k3), Some(k4), Some(tmp)) = (
-        x.first_chunk::<D>(),
-        out.first_chunk_mut::<D>(),
-        k1.first_chunk_mut::<D>(),
-        k2.first_chunk_mut::<D>(),
-        k3.first_chunk_mut::<D>(),
-        k4.first_chunk_mut::<D>(),
-        ws.tmp.first_chunk_mut::<D>(),
-    ) else {
+    let (Some(x), Some(out)) = (x.first_chunk::<D>(), out.first_chunk_mut::<D>()) else {
         return Err(ModelError::WrongLength {
-            what: "Rk4Workspace",
+            what: "x",
             expected: D,
-            got: ws.tmp.len(),
+            got: x.len(),
         });
     };
-    // Stage state x + c·dt·k.
-    let stage = |tmp: &mut [f64; D], c: f64, k: &[f64; D]| {
-        for i in 0..D {
-            tmp[i] = x[i] + c * k[i];
-        }
-    };
-    model.derivative_n::<N>(x, u, k1);
-    stage(tmp, 0.5 * dt, k1);
-    model.derivative_n::<N>(tmp, u, k2);
-    stage(tmp, 0.5 * dt, k2);
-    model.derivative_n::<N>(tmp, u, k3);
-    stage(tmp, dt, k3);
-    model.derivative_n::<N>(tmp, u, k4);
-    let w = dt / 6.0;
-    for i in 0..D {
-        out[i] = x[i] + w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
-    Ok(())
+    rk4::<f64, D, ModelError>(
+        |x, k| {
+            model.derivative_n::<N>(x, u, k);
+            Ok(())
+        },
+        x,
+        D,
+        dt,
+        out,
+    )
 }
 
 /// One classic RK4 step of the cart pendulum (allocating convenience form of
 /// [`rk4_step_into`]). A state of the wrong length yields an all-NaN vector.
 pub fn rk4_step(model: &CartPendulum, x: &DVector<f64>, u: f64, dt: f64) -> DVector<f64> {
     let d = model.state_dim();
-    let mut ws = Rk4Workspace::new(d);
     let mut out = DVector::zeros(d);
-    match rk4_step_into(model, x.as_slice(), u, dt, &mut ws, out.as_mut_slice()) {
+    match rk4_step_into(model, x.as_slice(), u, dt, out.as_mut_slice()) {
         Ok(()) => out,
         Err(_) => DVector::from_element(d, f64::NAN),
     }
-}
-
-/// One classic RK4 step of a generic ODE x' = f(t, x) from time t \[s\] with step dt \[s\].
-pub fn rk4_step_fn<F>(f: &mut F, t: f64, x: &DVector<f64>, dt: f64) -> DVector<f64>
-where
-    F: FnMut(f64, &DVector<f64>) -> DVector<f64>,
-{
-    let k1 = f(t, x);
-    let k2 = f(t + 0.5 * dt, &(x + &k1 * (0.5 * dt)));
-    let k3 = f(t + 0.5 * dt, &(x + &k2 * (0.5 * dt)));
-    let k4 = f(t + dt, &(x + &k3 * dt));
-    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
 }
 
 /// Why an adaptive integration failed.

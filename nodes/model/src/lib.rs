@@ -59,8 +59,8 @@ pub use chain::{
     AccelDerivatives, AccelGradient, CartPendulum, Equilibrium, LinkPose, ModelError, LOCAL_VARS,
 };
 pub use integrate::{
-    dopri5, dopri5_at, rk4_step, rk4_step_fn, rk4_step_into, Dopri5Options, Dopri5Output,
-    Dopri5Stats, IntegrateError, Rk4Workspace,
+    dopri5, dopri5_at, rk4, rk4_step, rk4_step_into, Dopri5Options, Dopri5Output, Dopri5Stats,
+    IntegrateError,
 };
 pub use interp::Scheme;
 pub use lqr::{care, care_residual, lqr, CareSolution, LqrError, LqrGain};

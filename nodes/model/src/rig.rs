@@ -76,6 +76,41 @@ pub struct Sensors {
     pub link_counts_per_rev: Vec<u32>,
 }
 
+/// Encoder counts to SI units and back: the one conversion the simulators (angle to counts),
+/// the estimator and the identification (counts to angle) share. `zero` is the channel map's
+/// reading at count 0 (\[m\] or \[rad\]). A link index without an encoder gives NaN.
+impl Sensors {
+    /// Cart position \[m\] at `counts`.
+    #[inline]
+    pub fn cart_position(&self, counts: f64, zero_m: f64) -> f64 {
+        zero_m + counts / self.cart_counts_per_metre
+    }
+
+    /// Cart encoder reading (unrounded counts) at position `y` \[m\].
+    #[inline]
+    pub fn cart_counts(&self, y: f64, zero_m: f64) -> f64 {
+        (y - zero_m) * self.cart_counts_per_metre
+    }
+
+    /// Link `i`'s angle \[rad\] (θ_i, relative to link i−1) at `counts`.
+    #[inline]
+    pub fn link_angle(&self, i: usize, counts: f64, zero_rad: f64) -> f64 {
+        match self.link_counts_per_rev.get(i) {
+            Some(&c) => zero_rad + counts * std::f64::consts::TAU / c as f64,
+            None => f64::NAN,
+        }
+    }
+
+    /// Link `i`'s encoder reading (unrounded counts) at angle `theta` \[rad\].
+    #[inline]
+    pub fn link_counts(&self, i: usize, theta: f64, zero_rad: f64) -> f64 {
+        match self.link_counts_per_rev.get(i) {
+            Some(&c) => (theta - zero_rad) * c as f64 / std::f64::consts::TAU,
+            None => f64::NAN,
+        }
+    }
+}
+
 /// One rig: everything the model needs, plus limits and sensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

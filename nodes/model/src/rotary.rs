@@ -519,16 +519,28 @@ impl RotaryPendulum {
 
     /// One classic RK4 step [s] of the state with voltage `v` held (ZOH).
     pub fn rk4_step(&self, x: &[f64], v: f64, dt: f64) -> Result<[f64; 4], RotaryError> {
-        let add = |a: &[f64], k: &[f64; 4], h: f64| -> [f64; 4] {
-            std::array::from_fn(|i| a[i] + h * k[i])
+        let x0: &[f64; STATE_DIM] = match x.first_chunk() {
+            Some(x0) if x.len() == STATE_DIM => x0,
+            _ => {
+                return Err(RotaryError::WrongLength {
+                    what: "x",
+                    expected: STATE_DIM,
+                    got: x.len(),
+                })
+            }
         };
-        let k1 = self.derivative(x, v)?;
-        let k2 = self.derivative(&add(x, &k1, 0.5 * dt), v)?;
-        let k3 = self.derivative(&add(x, &k2, 0.5 * dt), v)?;
-        let k4 = self.derivative(&add(x, &k3, dt), v)?;
-        Ok(std::array::from_fn(|i| {
-            x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        }))
+        let mut out = *x0;
+        crate::integrate::rk4(
+            |x, k| {
+                *k = self.derivative(x, v)?;
+                Ok(())
+            },
+            x0,
+            STATE_DIM,
+            dt,
+            &mut out,
+        )?;
+        Ok(out)
     }
 }
 

@@ -5,7 +5,7 @@ mod common;
 use common::{table2, triple, Rng};
 use nalgebra::{DVector, Matrix2, Matrix3, Vector2, Vector3};
 use pendulum_model::{
-    dopri5_at, rk4_step_into, CartPendulum, Dopri5Options, Equilibrium, LinkPose, Rk4Workspace,
+    dopri5_at, rk4_step_into, CartPendulum, Dopri5Options, Equilibrium, LinkPose,
 };
 
 /// Large-angle start of the energy tests: θ = [2, −1, 1.5], θ̇ = [1, −2, 0.5], ẏ = 0.
@@ -47,19 +47,10 @@ fn energy_conserved_rk4_1ms() {
     let model = triple(false);
     let mut x = large_start();
     let e0 = model.energy(&x);
-    let mut ws = Rk4Workspace::new(model.state_dim());
     let mut next = x.clone();
     let mut drift: f64 = 0.0;
     for _ in 0..10_000 {
-        rk4_step_into(
-            &model,
-            x.as_slice(),
-            0.0,
-            1e-3,
-            &mut ws,
-            next.as_mut_slice(),
-        )
-        .unwrap();
+        rk4_step_into(&model, x.as_slice(), 0.0, 1e-3, next.as_mut_slice()).unwrap();
         std::mem::swap(&mut x, &mut next);
         drift = drift.max((model.energy(&x) - e0).abs() / e0.abs());
     }

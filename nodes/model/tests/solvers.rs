@@ -5,16 +5,20 @@ mod common;
 use common::triple;
 use nalgebra::{DMatrix, DVector};
 use pendulum_model::{
-    care, dopri5, dopri5_at, lqr, rk4_step, rk4_step_fn, rk4_step_into, Dopri5Options, Equilibrium,
-    IntegrateError, LqrError, Rk4Workspace,
+    care, dopri5, dopri5_at, lqr, rk4, rk4_step, rk4_step_into, Dopri5Options, Equilibrium,
+    IntegrateError, LqrError,
 };
 
 fn rk4_decay_error(dt: f64) -> f64 {
-    let mut f = |_t: f64, x: &DVector<f64>| -x;
-    let mut x = DVector::from_element(1, 1.0);
+    let f = |x: &[f64; 1], k: &mut [f64; 1]| -> Result<(), ()> {
+        k[0] = -x[0];
+        Ok(())
+    };
+    let mut x = [1.0];
     let steps = (1.0 / dt).round() as usize;
-    for k in 0..steps {
-        x = rk4_step_fn(&mut f, k as f64 * dt, &x, dt);
+    for _ in 0..steps {
+        let x0 = x;
+        rk4(f, &x0, 1, dt, &mut x).unwrap();
     }
     (x[0] - (-1.0f64).exp()).abs()
 }
@@ -37,10 +41,14 @@ fn rk4_decay_closed_form_and_order() {
 fn rk4_harmonic_oscillator() {
     // x'' = −ω² x, ω = 2, x(0) = 1, x'(0) = 0, for 10 s at dt = 1 ms.
     let w = 2.0;
-    let mut f = |_t: f64, x: &DVector<f64>| DVector::from_vec(vec![x[1], -w * w * x[0]]);
-    let mut x = DVector::from_vec(vec![1.0, 0.0]);
-    for k in 0..10_000 {
-        x = rk4_step_fn(&mut f, k as f64 * 1e-3, &x, 1e-3);
+    let f = |x: &[f64; 2], k: &mut [f64; 2]| -> Result<(), ()> {
+        *k = [x[1], -w * w * x[0]];
+        Ok(())
+    };
+    let mut x = [1.0, 0.0];
+    for _ in 0..10_000 {
+        let x0 = x;
+        rk4(f, &x0, 2, 1e-3, &mut x).unwrap();
     }
     let t: f64 = 10.0;
     let err = (x[0] - (w * t).cos())
@@ -200,19 +208,10 @@ fn rk4_model_matches_dopri5() {
     assert!((x_ref[8] - 0.5).abs() < 1e-9);
     assert!(diff < 1e-8, "{diff:e}");
     // The allocation-free step gives the identical result.
-    let mut ws = Rk4Workspace::new(9);
     let mut out = DVector::zeros(9);
-    rk4_step_into(&model, x0.as_slice(), u, 1e-3, &mut ws, out.as_mut_slice()).unwrap();
+    rk4_step_into(&model, x0.as_slice(), u, 1e-3, out.as_mut_slice()).unwrap();
     assert_eq!(out, rk4_step(&model, &x0, u, 1e-3));
-    assert!(rk4_step_into(
-        &model,
-        &x0.as_slice()[..8],
-        u,
-        1e-3,
-        &mut ws,
-        out.as_mut_slice()
-    )
-    .is_err());
+    assert!(rk4_step_into(&model, &x0.as_slice()[..8], u, 1e-3, out.as_mut_slice()).is_err());
 }
 
 #[test]

@@ -48,7 +48,7 @@
 //! outputs off, and a restarted one does not turn them on by itself.
 
 use nalgebra::DVector;
-use pendulum_model::{CartPendulum, Rig, Rk4Workspace};
+use pendulum_model::{CartPendulum, Rig, Sensors};
 use pendulum_msgs::io::ChannelMap;
 use pendulum_msgs::{DiagnosticStatus, Header, JointState, RcpCommand, RcpSample, Time};
 
@@ -314,12 +314,10 @@ pub struct TickOutput {
 pub struct Simulator {
     model: CartPendulum,
     cfg: SimConfig,
-    counts_per_metre: f64,
-    counts_per_rev: Vec<f64>,
+    sensors: Sensors,
     rail_limit: f64,
     x: Vec<f64>,
     x_next: Vec<f64>,
-    ws: Rk4Workspace,
     k: u64,
     seq: u32,
     active: Option<RcpCommand>,
@@ -354,17 +352,10 @@ impl Simulator {
         let mut names = vec!["cart".to_string()];
         names.extend((1..=n).map(|i| format!("theta{i}")));
         Ok(Simulator {
-            counts_per_metre: rig.sensors.cart_counts_per_metre,
-            counts_per_rev: rig
-                .sensors
-                .link_counts_per_rev
-                .iter()
-                .map(|&c| c as f64)
-                .collect(),
+            sensors: rig.sensors.clone(),
             rail_limit: rig.limits.position,
             x: x0.to_vec(),
             x_next: vec![0.0; x0.len()],
-            ws: Rk4Workspace::new(model.state_dim()),
             k: 0,
             seq: 0,
             active: None,
@@ -459,11 +450,12 @@ impl Simulator {
             ..RcpSample::default()
         };
         let noise = self.cfg.encoder_noise_counts;
-        let cart = (self.x[0] - map.cart_zero_m) * self.counts_per_metre;
+        let cart = self.sensors.cart_counts(self.x[0], map.cart_zero_m);
         sample.encoder[map.cart_encoder] = quantise(&mut self.rng, cart, noise);
         for i in 0..n {
-            let c = (self.x[1 + i] - map.link_zero_rad[i]) * self.counts_per_rev[i]
-                / std::f64::consts::TAU;
+            let c = self
+                .sensors
+                .link_counts(i, self.x[1 + i], map.link_zero_rad[i]);
             sample.encoder[map.link_encoders[i]] = quantise(&mut self.rng, c, noise);
         }
         let true_state = JointState {
@@ -478,14 +470,7 @@ impl Simulator {
         let h = self.period() / self.cfg.substeps as f64;
         for _ in 0..self.cfg.substeps {
             // Lengths are fixed at construction, so this cannot fail.
-            let _ = pendulum_model::rk4_step_into(
-                &self.model,
-                &self.x,
-                u,
-                h,
-                &mut self.ws,
-                &mut self.x_next,
-            );
+            let _ = pendulum_model::rk4_step_into(&self.model, &self.x, u, h, &mut self.x_next);
             std::mem::swap(&mut self.x, &mut self.x_next);
         }
         // Rail end stops: the cart is held at the end (its velocity is zeroed; the impulse on
