@@ -40,7 +40,7 @@
 //! I_i positive, the combinations cannot come from a physical rig with those masses and
 //! [`crate::IdentError::NotPhysical`] says which link fails.
 
-use pendulum_model::chain::cholesky_solve;
+use pendulum_model::chain::{ChainCoeffs, Coefficient};
 use pendulum_model::{LinkParams, Rig, Scalar, MAX_LINKS};
 use serde::Serialize;
 
@@ -283,114 +283,31 @@ impl Combos {
     }
 }
 
-/// The combinations in any [`Scalar`] (for derivatives with respect to them), fixed-size.
-#[derive(Debug, Clone, Copy)]
-pub struct CombosS<S> {
-    /// N.
-    pub n: usize,
-    /// g \[m/s²\].
-    pub gravity: f64,
-    /// a_ij \[kg m²\] (full symmetric, a_ij = L_i b_j for i < j).
-    pub a: [[S; MAX_LINKS]; MAX_LINKS],
-    /// b_i \[kg m\].
-    pub b: [S; MAX_LINKS],
-    /// c_i \[N m s/rad\].
-    pub c: [S; MAX_LINKS],
+/// The combinations in any [`Scalar`] (for derivatives with respect to them): the model's
+/// own dynamics coefficients ([`ChainCoeffs`]), so the fit, the friction tracker and
+/// `pendulum validate` run the model's equations.
+pub type CombosS<S> = ChainCoeffs<S>;
+
+/// What the identification adds to [`CombosS`]: construction from f64 combinations and
+/// the link-state RK4 step with the cart acceleration prescribed.
+pub trait LinkDynamics<S>: Sized {
+    /// From f64 combinations (constants: zero derivatives).
+    fn from_combos(c: &Combos) -> Self;
+    /// One RK4 step of length h \[s\] of the link state `x = [θ_1..θ_N, θ̇_1..θ̇_N]`
+    /// (length 2N of the 2·[`MAX_LINKS`] slots) with u \[m/s²\] held. False (and `x`
+    /// unchanged) if the mass matrix lost positive definiteness on the way.
+    fn rk4(&self, x: &mut [S; 2 * MAX_LINKS], u: f64, h: f64) -> bool;
 }
 
-impl<S: Scalar> CombosS<S> {
-    /// From the diagonal a_ii, b_i, c_i (length N each) and L_1..L_{N−1}.
-    pub fn new(a_diag: &[S], b: &[S], c: &[S], lengths: &[S], gravity: f64) -> Self {
-        let n = a_diag.len().min(MAX_LINKS);
-        let z = S::cst(0.0);
-        let mut out = CombosS {
-            n,
-            gravity,
-            a: [[z; MAX_LINKS]; MAX_LINKS],
-            b: [z; MAX_LINKS],
-            c: [z; MAX_LINKS],
-        };
-        for i in 0..n {
-            out.a[i][i] = a_diag[i];
-            out.b[i] = b[i];
-            out.c[i] = c[i];
-        }
-        for i in 0..n {
-            for j in i + 1..n {
-                out.a[i][j] = lengths[i] * b[j];
-                out.a[j][i] = out.a[i][j];
-            }
-        }
-        out
-    }
-
-    /// From f64 combinations.
-    pub fn from_combos(c: &Combos) -> CombosS<S> {
+impl<S: Scalar + Coefficient<S>> LinkDynamics<S> for CombosS<S> {
+    fn from_combos(c: &Combos) -> Self {
         let f = |v: &[f64]| v.iter().map(|&x| S::cst(x)).collect::<Vec<S>>();
-        CombosS::new(&f(&c.a_diag), &f(&c.b), &f(&c.c), &f(&c.lengths), c.gravity)
+        CombosS::from_combinations(&f(&c.a_diag), &f(&c.b), &f(&c.c), &f(&c.lengths), c.gravity)
     }
 
-    /// Joint accelerations θ̈ \[rad/s²\] at relative angles θ \[rad\], rates θ̇ \[rad/s\]
-    /// (length ≥ N each) and cart acceleration u \[m/s²\], into `out` (length ≥ N): the same
-    /// equations as `pendulum_model::CartPendulum` written in the combinations. Returns false
-    /// (and NaN) if the mass matrix is not positive definite.
-    pub fn accelerations(&self, theta: &[S], theta_dot: &[S], u: f64, out: &mut [S]) -> bool {
+    fn rk4(&self, x: &mut [S; 2 * MAX_LINKS], u: f64, h: f64) -> bool {
         let n = self.n;
-        let z = S::cst(0.0);
-        let (mut s, mut co, mut pd) = ([z; MAX_LINKS], [z; MAX_LINKS], [z; MAX_LINKS]);
-        let (mut phi, mut phid) = (z, z);
-        for i in 0..n {
-            phi += theta[i];
-            phid += theta_dot[i];
-            s[i] = phi.sin();
-            co[i] = phi.cos();
-            pd[i] = phid;
-        }
-        // M_θ = Sᵀ M S, M_jl = a_jl cos(φ_j − φ_l).
-        let mut r = [[z; MAX_LINKS]; MAX_LINKS];
-        for j in 0..n {
-            let mut acc = z;
-            for l in (0..n).rev() {
-                if l == j {
-                    acc += self.a[j][l];
-                } else {
-                    acc += (co[j] * co[l] + s[j] * s[l]) * self.a[j][l];
-                }
-                r[j][l] = acc;
-            }
-        }
-        let mut m = [[z; MAX_LINKS]; MAX_LINKS];
-        for k in 0..n {
-            let mut acc = z;
-            for i in (0..n).rev() {
-                acc += r[i][k];
-                m[i][k] = acc;
-            }
-        }
-        let mut rhs = [z; MAX_LINKS];
-        let mut acc = z;
-        for j in (0..n).rev() {
-            let mut h = z;
-            for k in 0..n {
-                if k != j {
-                    h += (s[j] * co[k] - co[j] * s[k]) * (pd[k] * pd[k]) * self.a[j][k];
-                }
-            }
-            acc += (s[j] * self.gravity - co[j] * u) * self.b[j] - h;
-            rhs[j] = acc - theta_dot[j] * self.c[j];
-        }
-        let ok = cholesky_solve(&mut m, &mut rhs, n);
-        for i in 0..n {
-            out[i] = if ok { rhs[i] } else { S::cst(f64::NAN) };
-        }
-        ok
-    }
-
-    /// One RK4 step of length h \[s\] of the link state `x = [θ_1..θ_N, θ̇_1..θ̇_N]`
-    /// (length 2N of the 2·[`MAX_LINKS`] slots) with u \[m/s²\] held. False if the mass
-    /// matrix lost positive definiteness on the way.
-    pub fn rk4(&self, x: &mut [S; 2 * MAX_LINKS], u: f64, h: f64) -> bool {
-        let n = self.n;
+        let u = S::cst(u);
         let f = |x: &[S; 2 * MAX_LINKS], k: &mut [S; 2 * MAX_LINKS]| -> Result<(), ()> {
             let (pos, vel) = k.split_at_mut(n);
             pos.copy_from_slice(&x[n..2 * n]);
@@ -410,8 +327,9 @@ mod tests {
     use super::*;
     use pendulum_model::{rig::builtin, CartPendulum};
 
-    /// The dynamics written in the combinations equal the model crate's (built from the link
-    /// parameters, an independent code path) at random states: |Δθ̈| < 1e-10 rad/s².
+    /// The combinations of a rig ([`Combos::from_rig`], by the identification's own formulas)
+    /// give the dynamics of the model built from its link parameters at random states:
+    /// |Δθ̈| < 1e-10 rad/s².
     #[test]
     fn matches_the_model_crate() {
         for text in [builtin::SINGLE, builtin::DOUBLE, builtin::TRIPLE_TABLE2] {

@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector};
 use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
-use crate::combos::{Combos, CombosS, ParamKind};
+use crate::combos::{Combos, CombosS, LinkDynamics, ParamKind};
 use crate::data::Experiment;
 use crate::IdentError;
 
@@ -357,7 +357,7 @@ impl Problem<'_> {
                 ParamKind::Length => l[i] = v,
             }
         }
-        CombosS::new(&a, &b, &c, &l, self.base.gravity)
+        CombosS::from_combinations(&a, &b, &c, &l, self.base.gravity)
     }
 
     /// Cost ½Σr², data SSR, data count, max defect (infinite cost if the model fails).

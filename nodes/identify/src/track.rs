@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector};
 use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
-use crate::combos::{Combos, CombosS};
+use crate::combos::{Combos, CombosS, LinkDynamics};
 use crate::IdentError;
 
 /// Seeds: θ0, θ̇0 and c for up to [`MAX_LINKS`] links.

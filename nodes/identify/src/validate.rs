@@ -5,7 +5,7 @@
 use pendulum_model::{Dual, Scalar, MAX_LINKS};
 use serde::Serialize;
 
-use crate::combos::{Combos, CombosS};
+use crate::combos::{Combos, CombosS, LinkDynamics};
 use crate::data::Experiment;
 use crate::IdentError;
 

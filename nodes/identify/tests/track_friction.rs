@@ -3,7 +3,7 @@
 //! encoders quantised at 10000 counts/rev with 0.5 counts of Gaussian noise, the cart driven
 //! by a repeating multisine with the pendulum hanging.
 
-use pendulum_identify::combos::CombosS;
+use pendulum_identify::combos::{CombosS, LinkDynamics};
 use pendulum_identify::{Combos, FrictionTracker, Multisine, MultisineSpec};
 use pendulum_model::{rig::builtin, Rig, MAX_LINKS};
 

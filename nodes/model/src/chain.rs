@@ -292,6 +292,210 @@ impl FromStr for Equilibrium {
     }
 }
 
+/// A coefficient of the chain's equations that multiplies the state scalar `S`: `f64` (the
+/// model's own coefficients, from the link parameters) or the dual number `S` itself (the
+/// identification's derivatives with respect to the coefficients).
+pub trait Coefficient<S>: Copy {
+    /// The coefficient as a state scalar.
+    fn lift(self) -> S;
+    /// `s · self`.
+    fn times(self, s: S) -> S;
+}
+
+impl<S: Scalar> Coefficient<S> for f64 {
+    #[inline]
+    fn lift(self) -> S {
+        S::cst(self)
+    }
+    #[inline]
+    fn times(self, s: S) -> S {
+        s * self
+    }
+}
+
+impl<const D: usize> Coefficient<Dual<D>> for Dual<D> {
+    #[inline]
+    fn lift(self) -> Dual<D> {
+        self
+    }
+    #[inline]
+    fn times(self, s: Dual<D>) -> Dual<D> {
+        s * self
+    }
+}
+
+/// The coefficients of the N-link chain's equations of motion (see the module docs) in a
+/// coefficient type `P`: the one dynamics core. [`CartPendulum`] holds them in `f64`, built
+/// from the link parameters; the identification holds them as dual numbers (the
+/// identifiable combinations) and differentiates with respect to them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainCoeffs<P> {
+    /// Number of links N (1..=[`MAX_LINKS`]).
+    pub n: usize,
+    /// g \[m/s²\].
+    pub gravity: f64,
+    /// a_ij of the absolute-coordinate mass matrix \[kg m²\] (symmetric, a_ij = L_i b_j for
+    /// i < j).
+    pub a: [[P; MAX_LINKS]; MAX_LINKS],
+    /// b_i cart coupling and gravity coefficients \[kg m\].
+    pub b: [P; MAX_LINKS],
+    /// c_i joint friction \[N m s/rad\] on the relative joint rates.
+    pub c: [P; MAX_LINKS],
+}
+
+impl<P: Scalar> ChainCoeffs<P> {
+    /// From the diagonal a_ii, b_i, c_i (length N each, N ≤ [`MAX_LINKS`]) and the lengths
+    /// L_1..L_{N−1} \[m\]: the off-diagonal a_ij = L_i b_j (i < j) follow.
+    // a, b and the lengths are indexed with the same link indices, as in the formulas.
+    #[allow(clippy::needless_range_loop)]
+    pub fn from_combinations(a_diag: &[P], b: &[P], c: &[P], lengths: &[P], gravity: f64) -> Self {
+        let n = a_diag.len().min(MAX_LINKS);
+        let z = P::cst(0.0);
+        let mut out = ChainCoeffs {
+            n,
+            gravity,
+            a: [[z; MAX_LINKS]; MAX_LINKS],
+            b: [z; MAX_LINKS],
+            c: [z; MAX_LINKS],
+        };
+        for i in 0..n {
+            out.a[i][i] = a_diag[i];
+            out.b[i] = b[i];
+            out.c[i] = c[i];
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                out.a[i][j] = lengths[i] * b[j];
+                out.a[j][i] = out.a[i][j];
+            }
+        }
+        out
+    }
+}
+
+impl<P: Copy> ChainCoeffs<P> {
+    /// Joint accelerations θ̈ \[rad/s²\] at relative angles θ \[rad\], rates θ̇ \[rad/s\]
+    /// (length ≥ N each) and cart acceleration u \[m/s²\], into `out` (length ≥ N), in any
+    /// [`Scalar`], dispatched to the link count as a constant (fixed-size arrays, loops the
+    /// compiler unrolls). False if a slice is short or the mass matrix is not numerically
+    /// positive definite (only possible for non-finite input); `out` is then NaN.
+    pub fn accelerations<S: Scalar>(
+        &self,
+        theta: &[S],
+        theta_dot: &[S],
+        u: S,
+        out: &mut [S],
+    ) -> bool
+    where
+        P: Coefficient<S>,
+    {
+        by_links!(self.n, N => self.accel_n::<S, N>(theta, theta_dot, u, out))
+    }
+
+    /// [`Self::accelerations`] for N links; false (and `out` untouched) if a slice is shorter.
+    pub(crate) fn accel_n<S: Scalar, const N: usize>(
+        &self,
+        theta: &[S],
+        theta_dot: &[S],
+        u: S,
+        out: &mut [S],
+    ) -> bool
+    where
+        P: Coefficient<S>,
+    {
+        let (Some(theta), Some(theta_dot), Some(out)) = (
+            theta.first_chunk::<N>(),
+            theta_dot.first_chunk::<N>(),
+            out.first_chunk_mut::<N>(),
+        ) else {
+            return false;
+        };
+        let z = S::cst(0.0);
+        let (s, co, pd) = absolute(theta, theta_dot);
+        let mut m = self.mass_theta(&s, &co);
+        // φ̇_k², once per link (the same value in every row below).
+        let mut pd2 = [z; N];
+        for k in 0..N {
+            pd2[k] = pd[k] * pd[k];
+        }
+        // absolute-coordinate generalized forces f_j
+        let mut f = [z; N];
+        for j in 0..N {
+            let mut h = z;
+            for k in 0..N {
+                if k != j {
+                    // sin(φ_j − φ_k)
+                    h += self.a[j][k].times((s[j] * co[k] - co[j] * s[k]) * pd2[k]);
+                }
+            }
+            f[j] = self.b[j].times(s[j] * self.gravity - co[j] * u) - h;
+        }
+        // rhs_i = Σ_{j≥i} f_j − c_i θ̇_i
+        let mut rhs = [z; N];
+        let mut acc = z;
+        for i in (0..N).rev() {
+            acc += f[i];
+            rhs[i] = acc - self.c[i].times(theta_dot[i]);
+        }
+        let ok = cholesky_solve_n(&mut m, &mut rhs);
+        for i in 0..N {
+            out[i] = if ok { rhs[i] } else { S::cst(f64::NAN) };
+        }
+        ok
+    }
+
+    /// Relative-coordinate mass matrix M_θ = Sᵀ M(φ) S from sin/cos φ (N = the chain's link
+    /// count).
+    #[inline]
+    fn mass_theta<S: Scalar, const N: usize>(&self, s: &[S; N], co: &[S; N]) -> [[S; N]; N]
+    where
+        P: Coefficient<S>,
+    {
+        let z = S::cst(0.0);
+        // r[j][k] = Σ_{l≥k} M_jl ; M_jl = a_jl cos(φ_j − φ_l)
+        let mut r = [[z; N]; N];
+        for j in 0..N {
+            let mut acc = z;
+            for l in (0..N).rev() {
+                if l == j {
+                    acc += self.a[j][l].lift();
+                } else {
+                    acc += self.a[j][l].times(co[j] * co[l] + s[j] * s[l]);
+                }
+                r[j][l] = acc;
+            }
+        }
+        let mut m = [[z; N]; N];
+        for k in 0..N {
+            let mut acc = z;
+            for i in (0..N).rev() {
+                acc += r[i][k];
+                m[i][k] = acc;
+            }
+        }
+        m
+    }
+}
+
+/// Absolute angles' sines and cosines and the absolute rates φ̇ of an N-link chain.
+#[inline]
+fn absolute<S: Scalar, const N: usize>(
+    theta: &[S; N],
+    theta_dot: &[S; N],
+) -> ([S; N], [S; N], [S; N]) {
+    let z = S::cst(0.0);
+    let (mut s, mut co, mut pd) = ([z; N], [z; N], [z; N]);
+    let (mut phi, mut phid) = (z, z);
+    for i in 0..N {
+        phi += theta[i];
+        phid += theta_dot[i];
+        s[i] = phi.sin();
+        co[i] = phi.cos();
+        pd[i] = phid;
+    }
+    (s, co, pd)
+}
+
 /// The N-link cart pendulum (N = 1..=[`MAX_LINKS`]) with input u = ÿ [m/s^2].
 ///
 /// State layout (length 2N+3), see the crate docs:
@@ -299,14 +503,9 @@ impl FromStr for Equilibrium {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CartPendulum {
     n: usize,
-    gravity: f64,
     links: Vec<LinkParams>,
-    /// a_ij of the absolute-coordinate mass matrix [kg m^2].
-    a: [[f64; MAX_LINKS]; MAX_LINKS],
-    /// b_i cart coupling / gravity coefficients [kg m].
-    b: [f64; MAX_LINKS],
-    /// c_i joint friction [N m s/rad].
-    c: [f64; MAX_LINKS],
+    /// The coefficients of the equations of motion, from the links.
+    coeffs: ChainCoeffs<f64>,
 }
 
 /// Most local variables of [`AccelDerivatives`]: 2·[`MAX_LINKS`] + 1.
@@ -395,11 +594,14 @@ impl CartPendulum {
         }
         Ok(Self {
             n,
-            gravity,
             links: links.to_vec(),
-            a,
-            b,
-            c,
+            coeffs: ChainCoeffs {
+                n,
+                gravity,
+                a,
+                b,
+                c,
+            },
         })
     }
 
@@ -415,7 +617,7 @@ impl CartPendulum {
 
     /// Gravity g [m/s^2].
     pub fn gravity(&self) -> f64 {
-        self.gravity
+        self.coeffs.gravity
     }
 
     /// Link parameters, cart upwards.
@@ -473,109 +675,12 @@ impl CartPendulum {
         Ok(out)
     }
 
-    /// Absolute angles' sines and cosines and the absolute rates φ̇ of an N-link chain.
-    #[inline]
-    fn absolute<S: Scalar, const N: usize>(
-        theta: &[S; N],
-        theta_dot: &[S; N],
-    ) -> ([S; N], [S; N], [S; N]) {
-        let z = S::cst(0.0);
-        let (mut s, mut co, mut pd) = ([z; N], [z; N], [z; N]);
-        let (mut phi, mut phid) = (z, z);
-        for i in 0..N {
-            phi += theta[i];
-            phid += theta_dot[i];
-            s[i] = phi.sin();
-            co[i] = phi.cos();
-            pd[i] = phid;
-        }
-        (s, co, pd)
-    }
-
-    /// Relative-coordinate mass matrix M_θ = Sᵀ M(φ) S from sin/cos φ (N = the model's link
-    /// count).
-    #[inline]
-    fn mass_theta<S: Scalar, const N: usize>(&self, s: &[S; N], co: &[S; N]) -> [[S; N]; N] {
-        let z = S::cst(0.0);
-        // r[j][k] = Σ_{l≥k} M_jl ; M_jl = a_jl cos(φ_j − φ_l)
-        let mut r = [[z; N]; N];
-        for j in 0..N {
-            let mut acc = z;
-            for l in (0..N).rev() {
-                if l == j {
-                    acc += S::cst(self.a[j][l]);
-                } else {
-                    acc += (co[j] * co[l] + s[j] * s[l]) * self.a[j][l];
-                }
-                r[j][l] = acc;
-            }
-        }
-        let mut m = [[z; N]; N];
-        for k in 0..N {
-            let mut acc = z;
-            for i in (0..N).rev() {
-                acc += r[i][k];
-                m[i][k] = acc;
-            }
-        }
-        m
-    }
-
     /// Core of the dynamics in any [`Scalar`], dispatched to the model's link count as a
     /// constant (fixed-size arrays, loops the compiler unrolls, no bounds checks); slices
     /// must have length N (checked by callers). Returns false if the mass matrix is not
     /// numerically positive definite (only possible for non-finite input); `out` is then NaN.
     fn accel_core<S: Scalar>(&self, theta: &[S], theta_dot: &[S], u: S, out: &mut [S]) -> bool {
-        by_links!(self.n, N => self.accel_n::<S, N>(theta, theta_dot, u, out))
-    }
-
-    /// [`Self::accel_core`] for N links; false (and `out` untouched) if a slice is shorter.
-    fn accel_n<S: Scalar, const N: usize>(
-        &self,
-        theta: &[S],
-        theta_dot: &[S],
-        u: S,
-        out: &mut [S],
-    ) -> bool {
-        let (Some(theta), Some(theta_dot), Some(out)) = (
-            theta.first_chunk::<N>(),
-            theta_dot.first_chunk::<N>(),
-            out.first_chunk_mut::<N>(),
-        ) else {
-            return false;
-        };
-        let z = S::cst(0.0);
-        let (s, co, pd) = Self::absolute(theta, theta_dot);
-        let mut m = self.mass_theta(&s, &co);
-        // φ̇_k², once per link (the same value in every row below).
-        let mut pd2 = [z; N];
-        for k in 0..N {
-            pd2[k] = pd[k] * pd[k];
-        }
-        // absolute-coordinate generalized forces f_j
-        let mut f = [z; N];
-        for j in 0..N {
-            let mut h = z;
-            for k in 0..N {
-                if k != j {
-                    // sin(φ_j − φ_k)
-                    h += (s[j] * co[k] - co[j] * s[k]) * pd2[k] * self.a[j][k];
-                }
-            }
-            f[j] = (s[j] * self.gravity - co[j] * u) * self.b[j] - h;
-        }
-        // rhs_i = Σ_{j≥i} f_j − c_i θ̇_i
-        let mut rhs = [z; N];
-        let mut acc = z;
-        for i in (0..N).rev() {
-            acc += f[i];
-            rhs[i] = acc - theta_dot[i] * self.c[i];
-        }
-        let ok = cholesky_solve_n(&mut m, &mut rhs);
-        for i in 0..N {
-            out[i] = if ok { rhs[i] } else { S::cst(f64::NAN) };
-        }
-        ok
+        self.coeffs.accelerations(theta, theta_dot, u, out)
     }
 
     /// The relative-coordinate mass matrix `M_θ = Sᵀ M(φ) S` (N×N) [kg m^2] at relative
@@ -589,8 +694,8 @@ impl CartPendulum {
         let Some(theta) = theta.first_chunk::<N>() else {
             return DMatrix::from_element(self.n, self.n, f64::NAN);
         };
-        let (s, co, _) = Self::absolute(theta, &[0.0; N]);
-        let m = self.mass_theta(&s, &co);
+        let (s, co, _) = absolute(theta, &[0.0; N]);
+        let m = self.coeffs.mass_theta(&s, &co);
         DMatrix::from_fn(N, N, |i, j| m[i][j])
     }
 
@@ -745,7 +850,7 @@ impl CartPendulum {
         }
         let ud = Dual::var(u, 2 * N);
         let mut out = [zero; N];
-        self.accel_n::<Dual<D>, N>(&th, &thd, ud, &mut out);
+        self.coeffs.accel_n::<Dual<D>, N>(&th, &thd, ud, &mut out);
         let mut r = AccelGradient {
             n: N,
             accel: [0.0; MAX_LINKS],
@@ -837,7 +942,8 @@ impl CartPendulum {
             out[i] = x[N + 1 + i];
         }
         out[N + 1] = u;
-        self.accel_n::<f64, N>(&x[1..N + 1], &x[N + 2..2 * N + 2], u, &mut out[N + 2..]);
+        self.coeffs
+            .accel_n::<f64, N>(&x[1..N + 1], &x[N + 2..2 * N + 2], u, &mut out[N + 2..]);
         out[2 * N + 2] = x[0];
     }
 
@@ -875,16 +981,17 @@ impl CartPendulum {
         else {
             return f64::NAN;
         };
-        let (s, co, pd) = Self::absolute(theta, theta_dot);
+        let (s, co, pd) = absolute(theta, theta_dot);
         let yd = xs[N + 1];
         let mut e = 0.0;
         let mut mass = 0.0;
         for i in 0..N {
             mass += self.links[i].mass;
             for j in 0..N {
-                e += 0.5 * self.a[i][j] * (co[i] * co[j] + s[i] * s[j]) * pd[i] * pd[j];
+                e += 0.5 * self.coeffs.a[i][j] * (co[i] * co[j] + s[i] * s[j]) * pd[i] * pd[j];
             }
-            e += yd * self.b[i] * co[i] * pd[i] + self.gravity * self.b[i] * co[i];
+            e += yd * self.coeffs.b[i] * co[i] * pd[i]
+                + self.coeffs.gravity * self.coeffs.b[i] * co[i];
         }
         e + 0.5 * mass * yd * yd
     }
@@ -906,23 +1013,23 @@ impl CartPendulum {
         let co = eq.cos_abs();
         // S (lower-triangular ones)
         let s = DMatrix::from_fn(n, n, |i, j| if j <= i { 1.0 } else { 0.0 });
-        let m_abs = DMatrix::from_fn(n, n, |i, j| self.a[i][j] * co[i] * co[j]);
+        let m_abs = DMatrix::from_fn(n, n, |i, j| self.coeffs.a[i][j] * co[i] * co[j]);
         let m_theta = s.transpose() * m_abs * &s;
         let g_abs = DMatrix::from_fn(n, n, |i, j| {
             if i == j {
-                self.gravity * self.b[i] * co[i]
+                self.coeffs.gravity * self.coeffs.b[i] * co[i]
             } else {
                 0.0
             }
         });
         let k_theta = s.transpose() * g_abs * &s;
-        let n_theta = s.transpose() * DVector::from_fn(n, |i, _| self.b[i] * co[i]);
+        let n_theta = s.transpose() * DVector::from_fn(n, |i, _| self.coeffs.b[i] * co[i]);
         let chol = m_theta.clone().cholesky().ok_or_else(|| {
             ModelError::InvalidParameters("mass matrix not positive definite".into())
         })?;
         let a_th = chol.solve(&k_theta);
         let a_thd = -chol.solve(&DMatrix::from_diagonal(&DVector::from_fn(n, |i, _| {
-            self.c[i]
+            self.coeffs.c[i]
         })));
         let b_th = -chol.solve(&n_theta);
 
@@ -980,35 +1087,6 @@ impl CartPendulum {
         self.derivative_into(x.as_slice(), u - h, fm.as_mut_slice())?;
         let b = DMatrix::from_column_slice(d, 1, ((&fp - &fm) / (2.0 * h)).as_slice());
         Ok((a, b))
-    }
-}
-
-/// In-place Cholesky solve of the leading n×n block of `m` (symmetric, lower triangle
-/// used; overwritten by its factor L) for `rhs` (overwritten by the solution); false if the
-/// block is not positive definite or n > [`MAX_LINKS`]. Generic over the AD scalar, as the
-/// mass matrix is. The work is [`cholesky_solve_n`] on a copy of the block.
-pub fn cholesky_solve<S: Scalar>(
-    m: &mut [[S; MAX_LINKS]; MAX_LINKS],
-    rhs: &mut [S; MAX_LINKS],
-    n: usize,
-) -> bool {
-    fn block<S: Scalar, const N: usize>(
-        m: &mut [[S; MAX_LINKS]; MAX_LINKS],
-        rhs: &mut [S; MAX_LINKS],
-    ) -> bool {
-        let mut mb: [[S; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| m[i][j]));
-        let mut rb: [S; N] = std::array::from_fn(|i| rhs[i]);
-        let ok = cholesky_solve_n(&mut mb, &mut rb);
-        for i in 0..N {
-            m[i][..N].copy_from_slice(&mb[i]);
-        }
-        rhs[..N].copy_from_slice(&rb);
-        ok
-    }
-    match n {
-        0 => true,
-        1..=MAX_LINKS => by_links!(n, N => block::<S, N>(m, rhs)),
-        _ => false,
     }
 }
 
