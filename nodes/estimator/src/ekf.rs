@@ -263,8 +263,7 @@ impl Ekf {
         let var = |per_count: f64| per_count.powi(2) * (1.0 / 12.0 + cfg.extra_counts.powi(2));
         r[(0, 0)] = var(1.0 / rig.sensors.cart_counts_per_metre);
         for i in 0..n {
-            r[(i + 1, i + 1)] =
-                var(std::f64::consts::TAU / rig.sensors.link_counts_per_rev[i] as f64);
+            r[(i + 1, i + 1)] = var(rig.sensors.link_resolution(i));
         }
         let filter = Filter::new(n, &q, &r)
             .ok_or_else(|| EstimatorError::Config(format!("EKF for {n} links: 1..=5")))?;

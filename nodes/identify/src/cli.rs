@@ -155,11 +155,8 @@ pub fn launch_friction_monitor(a: &FrictionMonitorArgs) -> anyhow::Result<Launch
     let rig = Rig::load(&a.rig)?;
     let n = rig.links.len();
     let map = ChannelMap::load_or_default(a.channels.as_deref(), n)?;
-    let sigma: Vec<f64> = rig
-        .sensors
-        .link_counts_per_rev
-        .iter()
-        .map(|&c| std::f64::consts::TAU / c as f64 * (1.0 / 12.0 + a.noise * a.noise).sqrt())
+    let sigma: Vec<f64> = (0..rig.links.len())
+        .map(|i| rig.sensors.link_resolution(i) * (1.0 / 12.0 + a.noise * a.noise).sqrt())
         .collect();
     let tracker = FrictionTracker::new(
         &Combos::from_rig(&rig)?,

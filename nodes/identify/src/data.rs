@@ -234,10 +234,7 @@ impl Experiment {
             dt: dt_us * 1e-6,
             theta,
             u,
-            resolution: counts_per_rev
-                .iter()
-                .map(|&c| std::f64::consts::TAU / c as f64)
-                .collect(),
+            resolution: (0..n).map(|i| sensors.link_resolution(i)).collect(),
             cart,
         })
     }

@@ -101,6 +101,12 @@ impl Sensors {
         }
     }
 
+    /// Link `i`'s encoder resolution \[rad/count\].
+    #[inline]
+    pub fn link_resolution(&self, i: usize) -> f64 {
+        self.link_angle(i, 1.0, 0.0)
+    }
+
     /// Link `i`'s encoder reading (unrounded counts) at angle `theta` \[rad\].
     #[inline]
     pub fn link_counts(&self, i: usize, theta: f64, zero_rad: f64) -> f64 {
