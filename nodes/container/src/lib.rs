@@ -21,7 +21,7 @@ use clap::Parser;
 use pendulum_runtime::Launch;
 
 /// The node kinds the container can run, as named on its command line.
-pub const KINDS: &[&str] = &["sim", "estimator", "controller", "tf"];
+pub const KINDS: &[&str] = &["sim", "estimator", "controller", "tf", "recorder"];
 
 #[derive(Parser)]
 #[command(no_binary_name = true)]
@@ -46,6 +46,13 @@ struct ControllerCli {
 
 #[derive(Parser)]
 #[command(no_binary_name = true)]
+struct RecorderCli {
+    #[command(flatten)]
+    a: pendulum_recorder::cli::RecorderArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
 struct TfCli {
     #[command(flatten)]
     a: pendulum_tf::cli::TfArgs,
@@ -64,6 +71,9 @@ pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
             &ControllerCli::try_parse_from(args).with_context(ctx)?.a,
         ),
         "tf" => pendulum_tf::cli::launch(&TfCli::try_parse_from(args).with_context(ctx)?.a),
+        "recorder" => {
+            pendulum_recorder::cli::launch(&RecorderCli::try_parse_from(args).with_context(ctx)?.a)
+        }
         other => bail!("unknown node kind {other:?} (known: {})", KINDS.join(", ")),
     }
 }
