@@ -162,6 +162,9 @@ def test_operator_commands_and_parameters(tmp_path):
     srv = {n: peer.node.create_client(t, f"{node}/{n}") for n, t in (
         ("list_parameters", ListParameters), ("describe_parameters", DescribeParameters),
         ("get_parameters", GetParameters), ("set_parameters", SetParameters))}
+    sim_srv = {n: peer.node.create_client(t, f"{NS}/sim/{n}") for n, t in (
+        ("get_parameters", GetParameters), ("set_parameters", SetParameters))}
+    est_get = peer.node.create_client(GetParameters, f"{NS}/estimator/get_parameters")
 
     est = harness.Proc("estimator", ["pendulum-estimator", "--rig", harness.RIG], domain, tmp_path)
     # No autostart: nothing moves until `start`.
@@ -206,6 +209,24 @@ def test_operator_commands_and_parameters(tmp_path):
         assert not r.successful and "of type double" in r.reason, r.reason
         r = set_param(peer, srv["set_parameters"], "no_such", 1.0)
         assert not r.successful and "not a parameter" in r.reason, r.reason
+
+        # The simulator's and the estimator's parameters: timing and filter read-only, the
+        # simulated encoder noise settable while the simulator runs.
+        v = peer.call(sim_srv["get_parameters"], GetParameters.Request(
+            names=["rate_hz", "lockstep", "watchdog_ticks", "encoder_noise_counts"])).values
+        assert (v[0].double_value, v[1].bool_value, v[2].integer_value, v[3].double_value) == (
+            1000.0, False, 100, 0.0), v
+        r = set_param(peer, sim_srv["set_parameters"], "rate_hz", 500.0)
+        assert not r.successful and "read-only" in r.reason, r.reason
+        r = set_param(peer, sim_srv["set_parameters"], "encoder_noise_counts", 0.5)
+        assert r.successful, r.reason
+        v = peer.call(sim_srv["get_parameters"], GetParameters.Request(
+            names=["encoder_noise_counts"])).values
+        assert v[0].double_value == 0.5
+        r = set_param(peer, sim_srv["set_parameters"], "encoder_noise_counts", 0.0)
+        assert r.successful, r.reason
+        v = peer.call(est_get, GetParameters.Request(names=["filter", "rate_hz"])).values
+        assert (v[0].string_value, v[1].double_value) == ("kinematic", 1000.0), v
 
         # start: the controller arms and balances.
         operator.publish(String(data="start"))

@@ -84,7 +84,9 @@ pub fn launch(a: &EstimatorArgs) -> anyhow::Result<Launch> {
         Est::Cart(Box::new(Estimator::new(&rig, channels, &cfg)?))
     };
     Ok(Launch::new(
-        EstimatorNode::new(&ns, est, a.fault_exit_after).await_commands(a.await_commands),
+        EstimatorNode::new(&ns, est, a.fault_exit_after)
+            .await_commands(a.await_commands)
+            .settings(&cfg),
         format!("{} Hz, {:?} filter", cfg.rate_hz, cfg.filter),
     ))
 }

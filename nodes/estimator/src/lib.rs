@@ -39,6 +39,10 @@
 //! `/rotary_pendulum/joint_states` (same type, rate and QoS) with names `arm`, `pendulum`
 //! (angles rad, the pendulum from upright and not wrapped; rates rad/s), from the kinematic
 //! observers ([`rotary`]); the commands are then ignored (no model-based filter).
+//!
+//! ROS parameters (all read-only: the filter is built at start): `rate_hz`, `filter`,
+//! `bandwidth_hz`, `ekf_accel_noise`, `ekf_joint_noise`, `ekf_encoder_noise`,
+//! `await_commands`, `use_sim_time`.
 
 use std::collections::VecDeque;
 
@@ -84,6 +88,15 @@ impl std::str::FromStr for FilterKind {
             "ekf" => Ok(FilterKind::Ekf),
             _ => Err(format!("filter {s:?}: expected kinematic or ekf")),
         }
+    }
+}
+
+impl std::fmt::Display for FilterKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FilterKind::Kinematic => "kinematic",
+            FilterKind::Ekf => "ekf",
+        })
     }
 }
 

@@ -3,10 +3,10 @@
 
 use pendulum_msgs::{ControllerStatus, DiagnosticStatus, JointState, RcpCommand, RcpSample};
 use pendulum_runtime::topics::RigTopics;
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use crate::rotary::RotaryEstimator;
-use crate::Estimator;
+use crate::{Estimator, EstimatorConfig};
 
 /// The cart or the rotary estimator.
 pub enum Est {
@@ -65,6 +65,8 @@ pub struct EstimatorNode {
     await_commands: bool,
     /// A sample held until the command it applied arrives (with `await_commands`).
     held: Option<RcpSample>,
+    /// The filter settings, as read-only ROS parameters.
+    settings: Vec<ParamDecl>,
 }
 
 impl EstimatorNode {
@@ -85,7 +87,28 @@ impl EstimatorNode {
             last_seq: None,
             await_commands: false,
             held: None,
+            settings: Vec::new(),
         }
+    }
+
+    /// Publishes `cfg` (what the filter was built with) as read-only ROS parameters.
+    pub fn settings(mut self, cfg: &EstimatorConfig) -> Self {
+        let d = |name: &str, v: f64, what: &str| {
+            ParamDecl::read_only(name, ParamValue::Double(v), what)
+        };
+        self.settings = vec![
+            d("rate_hz", cfg.rate_hz, "the unit's nominal sample rate [Hz]"),
+            ParamDecl::read_only(
+                "filter",
+                ParamValue::String(cfg.filter.to_string()),
+                "kinematic (a third-order observer per joint) or ekf (the rig's model, driven by the applied commands)",
+            ),
+            d("bandwidth_hz", cfg.bandwidth_hz, "kinematic observers' bandwidth [Hz]"),
+            d("ekf_accel_noise", cfg.ekf_accel_noise, "EKF: std of the cart acceleration error [m/s²]"),
+            d("ekf_joint_noise", cfg.ekf_joint_accel_noise, "EKF: std of unmodelled joint accelerations [rad/s²]"),
+            d("ekf_encoder_noise", cfg.ekf_extra_counts, "EKF: std of the encoder noise beyond quantisation [counts]"),
+        ];
+        self
     }
 
     /// With the EKF: a sample whose applied command (`last_command_sequence`) has not
@@ -110,6 +133,17 @@ impl EstimatorNode {
 }
 
 impl Node for EstimatorNode {
+    /// The filter settings (read-only: the filter is built at start) and `await_commands`.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let mut p = self.settings.clone();
+        p.push(ParamDecl::read_only(
+            "await_commands",
+            ParamValue::Bool(self.await_commands),
+            "EKF in lockstep: a sample waits for the command it applied",
+        ));
+        p
+    }
+
     fn name(&self) -> &str {
         &self.name
     }
@@ -194,5 +228,34 @@ impl Node for EstimatorNode {
 
     fn stop(&mut self, _ctx: &mut Context<'_>) {
         log::info!("{} samples, {} missing", self.samples, self.missing);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::FilterKind;
+    use pendulum_model::rig::builtin;
+    use pendulum_model::Rig;
+    use pendulum_msgs::io::ChannelMap;
+
+    /// What the filter was built with is visible as read-only parameters.
+    #[test]
+    fn settings_are_read_only_parameters() {
+        let rig = Rig::from_yaml_str(builtin::TRIPLE_TABLE2).unwrap();
+        let cfg = EstimatorConfig {
+            filter: FilterKind::Ekf,
+            ekf_joint_accel_noise: 0.2,
+            ..EstimatorConfig::default()
+        };
+        let est = Estimator::new(&rig, ChannelMap::for_links(3), &cfg).unwrap();
+        let node =
+            EstimatorNode::new("cart_pendulum", Est::Cart(Box::new(est)), None).settings(&cfg);
+        let p = node.parameters();
+        let get = |name: &str| p.iter().find(|d| d.name == name).unwrap();
+        assert_eq!(get("filter").value, ParamValue::String("ekf".into()));
+        assert_eq!(get("ekf_joint_noise").value, ParamValue::Double(0.2));
+        assert_eq!(get("await_commands").value, ParamValue::Bool(false));
+        assert!(p.iter().all(|d| d.read_only));
     }
 }

@@ -31,6 +31,10 @@
 //! `sim/true_state` has names `arm`, `pendulum` (positions rad, rates rad/s, effort: the motor
 //! torque N m), and `--impulse S:R` taps the pendulum (adds R rad/s to α̇ at sim time S).
 //!
+//! ROS parameters (`ros2 param list /<ns>/sim`): `rate_hz`, `substeps`, `lockstep`,
+//! `duration_s`, `watchdog_ticks` (read-only, fixed at start), `encoder_noise_counts`
+//! (settable while it runs, from the next sample on), `use_sim_time`.
+//!
 //! ## Tick semantics (the unit's)
 //!
 //! At tick k the simulator (1) takes the newest valid command received since tick k−1 and
@@ -329,6 +333,18 @@ pub struct Simulator {
 }
 
 impl Simulator {
+    /// The configuration it runs with.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// Changes the encoder noise std \[counts\] from the next sample on (finite, ≥ 0).
+    pub fn set_encoder_noise(&mut self, counts: f64) -> Result<(), SimError> {
+        check_timing(self.cfg.rate_hz, self.cfg.substeps, counts)?;
+        self.cfg.encoder_noise_counts = counts;
+        Ok(())
+    }
+
     /// A simulator of `rig` starting from state `x0` (length 2N+3, see
     /// [`pendulum_model::chain`]) at t = 0.
     pub fn new(rig: &Rig, cfg: SimConfig, x0: &[f64]) -> Result<Self, SimError> {

@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use pendulum_msgs::{Clock, DiagnosticStatus, RcpCommand, Time};
 use pendulum_runtime::stats::Histogram;
 use pendulum_runtime::topics::{self, RigTopics};
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use pendulum_model::Rig;
 use pendulum_msgs::io::ChannelMap;
@@ -132,6 +132,37 @@ impl Plant {
         match self {
             Plant::Cart(s) => s.report(r),
             Plant::Rotary(s) => s.report(r),
+        }
+    }
+
+    /// Sample rate \[Hz\], RK4 substeps, encoder noise std \[counts\], watchdog \[ticks\].
+    fn timing(&self) -> (f64, u32, f64, u32) {
+        match self {
+            Plant::Cart(s) => {
+                let c = s.config();
+                (
+                    c.rate_hz,
+                    c.substeps,
+                    c.encoder_noise_counts,
+                    c.watchdog_ticks,
+                )
+            }
+            Plant::Rotary(s) => {
+                let c = s.config();
+                (
+                    c.rate_hz,
+                    c.substeps,
+                    c.encoder_noise_counts,
+                    c.watchdog_ticks,
+                )
+            }
+        }
+    }
+
+    fn set_encoder_noise(&mut self, counts: f64) -> Result<(), SimError> {
+        match self {
+            Plant::Cart(s) => s.set_encoder_noise(counts),
+            Plant::Rotary(s) => s.set_encoder_noise(counts),
         }
     }
 }
@@ -372,6 +403,56 @@ impl Node for SimNode {
         }
         if r.level == DiagnosticStatus::OK && self.overruns > 0 {
             r.level = DiagnosticStatus::WARN;
+        }
+    }
+
+    /// The timing and the unit's watchdog are fixed at start (read-only); the encoder noise
+    /// may change while it runs, from the next sample on.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let (rate_hz, substeps, noise, watchdog) = self.plant.timing();
+        vec![
+            ParamDecl::read_only(
+                "rate_hz",
+                ParamValue::Double(rate_hz),
+                "the simulated unit's sample rate [Hz]",
+            )
+            .double_range(1.0, 2000.0, 0.0),
+            ParamDecl::read_only(
+                "substeps",
+                ParamValue::Integer(substeps.into()),
+                "RK4 steps per sample",
+            )
+            .int_range(1, 100, 1),
+            ParamDecl::read_only(
+                "lockstep",
+                ParamValue::Bool(self.lockstep()),
+                "one sample per answered command on a simulated clock (/clock) instead of real time",
+            ),
+            ParamDecl::read_only(
+                "duration_s",
+                ParamValue::Double(self.cfg.duration_s.unwrap_or(0.0)),
+                "the run ends after this much simulated time [s] (0: when shut down)",
+            ),
+            ParamDecl::read_only(
+                "watchdog_ticks",
+                ParamValue::Integer(watchdog.into()),
+                "ticks without a command after which the outputs latch off (0: no watchdog)",
+            ),
+            ParamDecl::new(
+                "encoder_noise_counts",
+                ParamValue::Double(noise),
+                "std of the additive encoder noise [counts] (0: quantisation only)",
+            )
+            .double_range(0.0, 100.0, 0.0),
+        ]
+    }
+
+    fn set_parameter(&mut self, name: &str, value: &ParamValue) -> Result<(), String> {
+        match (name, value) {
+            ("encoder_noise_counts", ParamValue::Double(v)) => {
+                self.plant.set_encoder_noise(*v).map_err(|e| e.to_string())
+            }
+            _ => Err(format!("{name} cannot be changed while the node runs")),
         }
     }
 

@@ -76,6 +76,18 @@ pub struct RotarySimulator {
 pub const NAMES: [&str; 2] = ["arm", "pendulum"];
 
 impl RotarySimulator {
+    /// The configuration it runs with.
+    pub fn config(&self) -> &RotarySimConfig {
+        &self.cfg
+    }
+
+    /// Changes the encoder noise std \[counts\] from the next sample on (finite, ≥ 0).
+    pub fn set_encoder_noise(&mut self, counts: f64) -> Result<(), SimError> {
+        check_timing(self.cfg.rate_hz, self.cfg.substeps, counts)?;
+        self.cfg.encoder_noise_counts = counts;
+        Ok(())
+    }
+
     /// A simulator of `rig` from state `x0 = [θ, α, θ̇, α̇]` at t = 0.
     pub fn new(rig: &RotaryRig, cfg: RotarySimConfig, x0: [f64; 4]) -> Result<Self, SimError> {
         let model = RotaryPendulum::new(rig).map_err(|e| SimError::Config(e.to_string()))?;

@@ -272,3 +272,62 @@ fn the_watchdog_latches_the_outputs_off_until_a_command_clears_it() {
     assert!((sim.applied_acceleration() - 2.0).abs() < 1e-6);
     assert_eq!(sim.stats().watchdog_trips, 1);
 }
+
+/// The simulator's ROS parameters: timing read-only, the encoder noise settable while it
+/// runs and in force from the next sample (a rig at rest reads exactly 0 counts without noise,
+/// and not with 5 counts of it); bad values refused with the reason, nothing changed.
+#[test]
+fn parameters_show_the_timing_and_change_the_noise() {
+    use pendulum_runtime::{Node, ParamValue};
+    use pendulum_sim::{Pacing, Plant, SimNode, SimNodeConfig};
+    let sim = Simulator::new(&rig(), SimConfig::default(), &hanging()).unwrap();
+    let mut node = SimNode::new(
+        Plant::Cart(Box::new(sim)),
+        SimNodeConfig {
+            ns: "cart_pendulum".into(),
+            pacing: Pacing::Lockstep {
+                step_timeout_s: 0.1,
+            },
+            duration_s: Some(2.0),
+            impulses: vec![],
+        },
+    );
+    let value = |node: &SimNode, name: &str| {
+        let p = node.parameters();
+        let d = p.iter().find(|d| d.name == name).unwrap().clone();
+        (d.value, d.read_only)
+    };
+    assert_eq!(value(&node, "rate_hz"), (ParamValue::Double(1000.0), true));
+    assert_eq!(value(&node, "lockstep"), (ParamValue::Bool(true), true));
+    assert_eq!(value(&node, "duration_s"), (ParamValue::Double(2.0), true));
+    assert_eq!(
+        value(&node, "encoder_noise_counts"),
+        (ParamValue::Double(0.0), false)
+    );
+    assert!(node
+        .set_parameter("rate_hz", &ParamValue::Double(500.0))
+        .is_err());
+    let e = node
+        .set_parameter("encoder_noise_counts", &ParamValue::Double(f64::NAN))
+        .unwrap_err();
+    assert!(e.contains("finite"), "{e}");
+    assert_eq!(
+        value(&node, "encoder_noise_counts").0,
+        ParamValue::Double(0.0)
+    );
+    node.set_parameter("encoder_noise_counts", &ParamValue::Double(5.0))
+        .unwrap();
+    assert_eq!(
+        value(&node, "encoder_noise_counts").0,
+        ParamValue::Double(5.0)
+    );
+
+    // The effect, on the simulator itself.
+    let mut sim = Simulator::new(&rig(), SimConfig::default(), &hanging()).unwrap();
+    let quiet = (0..100).all(|_| sim.tick(&[], Time::default()).sample.encoder[..4] == [0; 4]);
+    sim.set_encoder_noise(5.0).unwrap();
+    let noisy = (0..100).any(|_| sim.tick(&[], Time::default()).sample.encoder[..4] != [0; 4]);
+    assert!(quiet && noisy);
+    assert!(sim.set_encoder_noise(-1.0).is_err());
+    assert_eq!(sim.config().encoder_noise_counts, 5.0);
+}
