@@ -15,7 +15,7 @@ from msgs/ by ament/rosidl, against the Rust nodes (ros2-client on RustDDS).
 import math
 
 from mcap_ros2.reader import read_ros2_messages
-from rcl_interfaces.msg import Log, ParameterType
+from rcl_interfaces.msg import Log, ParameterEvent, ParameterType
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.parameter import Parameter as RclpyParameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
@@ -165,6 +165,7 @@ def test_operator_commands_and_parameters(tmp_path):
     sim_srv = {n: peer.node.create_client(t, f"{NS}/sim/{n}") for n, t in (
         ("get_parameters", GetParameters), ("set_parameters", SetParameters))}
     est_get = peer.node.create_client(GetParameters, f"{NS}/estimator/get_parameters")
+    events = peer.collect(ParameterEvent, "/parameter_events", rh.keep_all_qos())
 
     est = harness.Proc("estimator", ["pendulum-estimator", "--rig", harness.RIG], domain, tmp_path)
     # No autostart: nothing moves until `start`.
@@ -220,6 +221,11 @@ def test_operator_commands_and_parameters(tmp_path):
         assert not r.successful and "read-only" in r.reason, r.reason
         r = set_param(peer, sim_srv["set_parameters"], "encoder_noise_counts", 0.5)
         assert r.successful, r.reason
+        # The change is announced on /parameter_events, as an rclcpp node announces it.
+        peer.spin_until(lambda: any(
+            e.node == f"{NS}/sim" and [(p.name, p.value.double_value) for p in
+                                       e.changed_parameters] == [("encoder_noise_counts", 0.5)]
+            for e in events), 20, "the simulator's parameter event")
         v = peer.call(sim_srv["get_parameters"], GetParameters.Request(
             names=["encoder_noise_counts"])).values
         assert v[0].double_value == 0.5
@@ -248,6 +254,11 @@ def test_operator_commands_and_parameters(tmp_path):
             names=["state_timeout_s", "max_rate"])).values
         assert (v[0].double_value, v[1].double_value) == (0.05, 50.0)
         assert said("parameter state_timeout_s set to 0.05")
+        # One event per accepted set, none for the refused ones.
+        peer.spin_until(lambda: sum(1 for e in events if e.node == node) >= 2, 20,
+                        "the controller's two parameter events")
+        assert [[p.name for p in e.changed_parameters] for e in events if e.node == node] == [
+            ["state_timeout_s"], ["max_rate"]]
     finally:
         codes = stop_all(sim, ctl, est)
         peer.close()

@@ -855,11 +855,12 @@ impl Executor {
     /// Answers the pending parameter requests of slot `i`, between handlers, so that the
     /// node decides on a set with its current state.
     fn serve_params(&mut self, i: usize) {
+        let now = self.now();
         let Some(s) = self.slots.get_mut(i) else {
             return;
         };
         if let Some(p) = s.params.as_mut() {
-            p.serve(s.node.as_mut());
+            p.serve(s.node.as_mut(), now);
         }
     }
 

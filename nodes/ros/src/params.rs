@@ -16,6 +16,11 @@
 //! reply's related-sample-identity inline QoS. rmw_cyclonedds_cpp puts a header in the
 //! payload instead (`ServiceMapping::Cyclone`), so a Cyclone DDS ROS 2 client does not talk
 //! to these services.
+//!
+//! Every change a set applies is published on `/parameter_events`
+//! (`rcl_interfaces/msg/ParameterEvent`, rcl's QoS for it: reliable, volatile, keep last
+//! 1000), stamped with the executor's clock, as rclcpp and rclpy nodes do, so that
+//! `ros2 param` tools and the recorder see it.
 
 use pendulum_runtime::{AnyNode, ParamDecl, ParamRange, ParamValue};
 use ros2_client::parameters::raw;
@@ -25,7 +30,9 @@ use ros2_client::rcl_interfaces::{
     ListParametersResponse, ListParametersResult, SetParametersAtomicallyResponse,
     SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{Name, QosProfile, Server, ServiceMapping, ServiceTypeName};
+use ros2_client::{
+    MessageTypeName, Name, Publisher, QosProfile, Server, ServiceMapping, ServiceTypeName,
+};
 
 use crate::mio1::{Interest, Registry, Token};
 use crate::{RosError, RosNode};
@@ -43,6 +50,31 @@ pub struct ParamServices {
     describe: Server<DescribeParametersRequest, DescribeParametersResponse>,
     set: Server<SetParametersRequest, SetParametersResponse>,
     set_atomically: Server<SetParametersRequest, SetParametersAtomicallyResponse>,
+    /// `/parameter_events` (none if DDS refused the writer: the sets still work).
+    events: Option<Publisher<raw::ParameterEvent>>,
+    /// Changes applied by the request being served, for its event.
+    changed: Vec<raw::Parameter>,
+}
+
+/// rcl's `rmw_qos_profile_parameter_events`: reliable, volatile, keep last 1000.
+fn events_qos() -> QosProfile {
+    QosProfile::publisher_default().history(ros2_client::qos::History::KeepLast { depth: 1000 })
+}
+
+fn events_writer(ros: &mut RosNode) -> Result<Publisher<raw::ParameterEvent>, String> {
+    let q = events_qos();
+    let name = Name::new("/", "parameter_events").map_err(|e| format!("{e:?}"))?;
+    let topic = ros
+        .node
+        .create_topic(
+            &name,
+            MessageTypeName::new("rcl_interfaces", "ParameterEvent"),
+            &q,
+        )
+        .map_err(|e| e.to_string())?;
+    ros.node
+        .create_publisher::<raw::ParameterEvent>(&topic, Some(q))
+        .map_err(|e| e.to_string())
 }
 
 fn server<Q, P>(ros: &mut RosNode, service: &str, ty: &str) -> Result<Server<Q, P>, RosError>
@@ -180,6 +212,10 @@ impl ParamServices {
             describe: server(ros, "describe_parameters", "DescribeParameters")?,
             set: server(ros, "set_parameters", "SetParameters")?,
             set_atomically: server(ros, "set_parameters_atomically", "SetParametersAtomically")?,
+            events: events_writer(ros)
+                .map_err(|e| log::warn!("no /parameter_events writer: {e}"))
+                .ok(),
+            changed: Vec::new(),
             decls,
         })
     }
@@ -221,12 +257,36 @@ impl ParamServices {
             d.value = v.clone();
         }
         log::info!("{}: parameter {} set to {v}", self.node_name, p.name);
+        self.changed.push(raw::Parameter {
+            name: p.name.clone(),
+            value: to_raw(&v),
+        });
         Ok(())
+    }
+
+    /// Publishes the changes of the request just answered as one event, if any.
+    fn publish_changes(&mut self, stamp: pendulum_msgs::Time) {
+        if self.changed.is_empty() {
+            return;
+        }
+        let event = raw::ParameterEvent {
+            stamp: ros2_client::builtin_interfaces::Time::from_nanos(stamp.as_nanos()),
+            node: self.node_name.clone(),
+            new_parameters: Vec::new(),
+            changed_parameters: std::mem::take(&mut self.changed),
+            deleted_parameters: Vec::new(),
+        };
+        if let Some(w) = &self.events {
+            if let Err(e) = w.publish(event) {
+                log::warn!("{}: /parameter_events: {e:?}", self.node_name);
+            }
+        }
     }
 
     /// Answers every pending request (a service's reader is drained: its readiness is
     /// edge-triggered). A request that cannot be decoded or answered is logged and skipped.
-    pub fn serve(&mut self, node: &mut dyn AnyNode) {
+    /// The changes a set applies are published on `/parameter_events` stamped `now`.
+    pub fn serve(&mut self, node: &mut dyn AnyNode, now: pendulum_msgs::Time) {
         let who = self.node_name.clone();
         let warn = |what: &str, e: &dyn std::fmt::Display| log::warn!("{who}: {what}: {e}");
         loop {
@@ -333,6 +393,7 @@ impl ParamServices {
                     if let Err(e) = self.set.send_response(id, resp) {
                         warn("set_parameters reply", &e);
                     }
+                    self.publish_changes(now);
                 }
                 Ok(None) => break,
                 Err(e) => warn("set_parameters request", &e),
@@ -367,6 +428,7 @@ impl ParamServices {
                     if let Err(e) = self.set_atomically.send_response(id, resp) {
                         warn("set_parameters_atomically reply", &e);
                     }
+                    self.publish_changes(now);
                 }
                 Ok(None) => break,
                 Err(e) => warn("set_parameters_atomically request", &e),
