@@ -210,6 +210,13 @@ def test_operator_commands_and_parameters(tmp_path):
         assert not r.successful and "of type double" in r.reason, r.reason
         r = set_param(peer, srv["set_parameters"], "no_such", 1.0)
         assert not r.successful and "not a parameter" in r.reason, r.reason
+        # An LQ weight: the gain is redesigned (the new K on /rosout).
+        d = peer.call(srv["describe_parameters"], DescribeParameters.Request(
+            names=["q_theta1", "r"])).descriptors
+        assert [x.name for x in d] == ["q_theta1", "r"] and not d[1].read_only
+        r = set_param(peer, srv["set_parameters"], "r", 10.0)
+        assert r.successful, r.reason
+        peer.spin_until(lambda: said("r = 10: LQR at"), 20, "the redesigned gain")
 
         # The simulator's and the estimator's parameters: timing and filter read-only, the
         # simulated encoder noise settable while the simulator runs.
@@ -255,10 +262,10 @@ def test_operator_commands_and_parameters(tmp_path):
         assert (v[0].double_value, v[1].double_value) == (0.05, 50.0)
         assert said("parameter state_timeout_s set to 0.05")
         # One event per accepted set, none for the refused ones.
-        peer.spin_until(lambda: sum(1 for e in events if e.node == node) >= 2, 20,
-                        "the controller's two parameter events")
+        peer.spin_until(lambda: sum(1 for e in events if e.node == node) >= 3, 20,
+                        "the controller's three parameter events")
         assert [[p.name for p in e.changed_parameters] for e in events if e.node == node] == [
-            ["state_timeout_s"], ["max_rate"]]
+            ["state_timeout_s"], ["r"], ["max_rate"]]
     finally:
         codes = stop_all(sim, ctl, est)
         peer.close()

@@ -182,6 +182,11 @@ impl LqBalance {
         })
     }
 
+    /// The settings it was designed with.
+    pub fn config(&self) -> &LqConfig {
+        &self.cfg
+    }
+
     /// The gain K (length 2N+3), u = −K (x − x_eq).
     pub fn gain(&self) -> &[f64] {
         &self.k

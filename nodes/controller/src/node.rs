@@ -185,6 +185,30 @@ pub struct ControllerNode {
     reported_fault: bool,
 }
 
+/// The ROS parameter names of the LQ state weights, in state order
+/// `[y, θ1..θN, ẏ, θ̇1..θ̇N, ∫y]`: `q_y`, `q_theta1`, …, `q_y_rate`, `q_theta1_rate`, …,
+/// `q_y_integral`.
+fn weight_names(n: usize) -> Vec<String> {
+    let pos = std::iter::once("y".to_string()).chain((1..=n).map(|i| format!("theta{i}")));
+    let pos: Vec<String> = pos.collect();
+    let mut out: Vec<String> = pos.iter().map(|p| format!("q_{p}")).collect();
+    out.extend(pos.iter().map(|p| format!("q_{p}_rate")));
+    out.push("q_y_integral".into());
+    out
+}
+
+/// Logs a balance gain the way the start-up line does.
+fn log_gain(what: &str, lq: &LqBalance) {
+    log::info!(
+        "{what}, K = {:?}, Riccati residual {:.1e}",
+        lq.gain()
+            .iter()
+            .map(|k| (k * 1000.0).round() / 1000.0)
+            .collect::<Vec<_>>(),
+        lq.riccati_residual()
+    );
+}
+
 /// The LQR gain at the equilibrium named `eq` of `rig` with weights `w`.
 fn balance_gain(rig: &Rig, eq: &str, w: &LqWeights) -> Result<Vec<f64>, String> {
     let n = rig.links.len();
@@ -205,14 +229,7 @@ impl ControllerNode {
             LawConfig::Balance(lq) => {
                 let eq_name = lq.equilibrium.to_string();
                 let lq = LqBalance::new(&cfg.rig, lq.clone())?;
-                log::info!(
-                    "LQR at {eq_name}, K = {:?}, Riccati residual {:.1e}",
-                    lq.gain()
-                        .iter()
-                        .map(|k| (k * 1000.0).round() / 1000.0)
-                        .collect::<Vec<_>>(),
-                    lq.riccati_residual()
-                );
+                log_gain(&format!("LQR at {eq_name}"), &lq);
                 Law::Balance(Box::new(Balance {
                     lq,
                     eq_name,
@@ -850,7 +867,7 @@ impl Node for ControllerNode {
     /// supervisor's bounds may change, but only while the outputs are off (idle), so that a
     /// running law never sees its supervision change under it.
     fn parameters(&self) -> Vec<ParamDecl> {
-        vec![
+        let mut p = vec![
             ParamDecl::read_only(
                 "mode",
                 ParamValue::String(
@@ -887,7 +904,32 @@ impl Node for ControllerNode {
             )
             .double_range(0.1, 1000.0, 0.0)
             .constraints("only while the controller is idle (outputs off)"),
-        ]
+        ];
+        if let Law::Balance(b) = &self.law {
+            let w = &b.lq.config().weights;
+            let redesign =
+                "only while the controller is idle; each change redesigns the gain (CARE)";
+            for (name, &q) in weight_names(b.lq.config().equilibrium.n_links())
+                .iter()
+                .zip(&w.q)
+            {
+                p.push(
+                    ParamDecl::new(
+                        name,
+                        ParamValue::Double(q),
+                        "LQ state weight (diagonal of Q) [1/unit² of the state]",
+                    )
+                    .double_range(0.0, 1e6, 0.0)
+                    .constraints(redesign),
+                );
+            }
+            p.push(
+                ParamDecl::new("r", ParamValue::Double(w.r), "LQ input weight R [s⁴/m²]")
+                    .double_range(1e-6, 1e6, 0.0)
+                    .constraints(redesign),
+            );
+        }
+        p
     }
 
     fn set_parameter(&mut self, name: &str, value: &ParamValue) -> Result<(), String> {
@@ -900,6 +942,22 @@ impl Node for ControllerNode {
         match (name, value) {
             ("state_timeout_s", ParamValue::Double(v)) => self.cfg.state_timeout_s = *v,
             ("max_rate", ParamValue::Double(v)) => self.cfg.max_rate = *v,
+            (_, ParamValue::Double(v)) if name == "r" || name.starts_with("q_") => {
+                let Law::Balance(b) = &mut self.law else {
+                    return Err(format!("{name}: the swing-up's weights are fixed at start"));
+                };
+                let mut cfg = b.lq.config().clone();
+                let names = weight_names(cfg.equilibrium.n_links());
+                match names.iter().position(|n| n == name) {
+                    Some(i) => cfg.weights.q[i] = *v,
+                    None if name == "r" => cfg.weights.r = *v,
+                    None => return Err(format!("{name} is not a weight")),
+                }
+                let lq = LqBalance::new(&self.cfg.rig, cfg)
+                    .map_err(|e| format!("{name} = {v} refused: the LQR has no solution: {e}"))?;
+                log_gain(&format!("{name} = {v}: LQR at {}", b.eq_name), &lq);
+                b.lq = lq;
+            }
             _ => return Err(format!("{name} cannot be changed while the node runs")),
         }
         Ok(())

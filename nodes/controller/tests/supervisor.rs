@@ -411,3 +411,55 @@ fn messages_of_the_wrong_kind_are_ignored() {
     let out = b.input(0.0, IN_STATE, Message::from(StringMsg { data: "x".into() }));
     assert!(out.is_empty());
 }
+
+/// The balance LQ weights as parameters: a set while idle redesigns the gain (the commands
+/// then equal those of a controller designed with that weight at start, a second code path),
+/// a set while balancing is refused with the reason, an impossible weight is refused and
+/// changes nothing.
+#[test]
+fn a_weight_set_while_idle_redesigns_the_gain() {
+    use pendulum_runtime::{Node, ParamValue};
+    let start = |cfg: LqConfig| {
+        Bench::start(
+            ControllerNode::new(config(LawConfig::Balance(cfg), Autostart::Off)).unwrap(),
+            0.0,
+        )
+        .0
+    };
+    let mut heavy = LqConfig::upright(3);
+    heavy.weights.r = 10.0;
+    let mut set = start(LqConfig::upright(3));
+    let mut designed = start(heavy);
+    let mut default = start(LqConfig::upright(3));
+    let r_of = |b: &Bench<ControllerNode>| {
+        b.node()
+            .parameters()
+            .into_iter()
+            .find(|d| d.name == "r")
+            .map(|d| d.value)
+    };
+    assert_eq!(r_of(&set), Some(ParamValue::Double(1.0)));
+    set.call(|n, _| {
+        n.set_parameter("r", &ParamValue::Double(10.0)).unwrap();
+        let e = n
+            .set_parameter("q_theta1", &ParamValue::Double(-5.0))
+            .unwrap_err();
+        assert!(e.contains("refused"), "{e}");
+    });
+    assert_eq!(r_of(&set), Some(ParamValue::Double(10.0)));
+    let u = |b: &mut Bench<ControllerNode>| {
+        operator(b, 0.0005, "start");
+        b.input(TS, IN_SAMPLE, sample(1, 0.0));
+        let out = b.input(TS, IN_STATE, state(1, [0.0, 0.02, 0.0, 0.0], [0.0; 4]));
+        let st = on::<ControllerStatus>(&out, OUT_STATUS)[0].clone();
+        assert_eq!((st.mode.as_str(), st.armed), ("balance", true));
+        st.u
+    };
+    let (u_set, u_designed, u_default) = (u(&mut set), u(&mut designed), u(&mut default));
+    assert_eq!(u_set, u_designed);
+    assert!((u_set - u_default).abs() > 1e-3, "{u_set} vs {u_default}");
+    set.call(|n, _| {
+        let e = n.set_parameter("r", &ParamValue::Double(1.0)).unwrap_err();
+        assert!(e.contains("idle") && e.contains("balance"), "{e}");
+    });
+}

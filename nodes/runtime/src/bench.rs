@@ -33,6 +33,11 @@ impl<N: Node> Bench<N> {
         (b, out)
     }
 
+    /// The node, to read its state.
+    pub fn node(&self) -> &N {
+        &self.node
+    }
+
     /// Calls `f` with the node and a context at the current time (e.g. a node method that is
     /// not a handler, such as bytes from a link); returns what it published.
     pub fn call(&mut self, f: impl FnOnce(&mut N, &mut Context<'_>)) -> Vec<(usize, Message)> {
