@@ -298,6 +298,11 @@ impl Bridge {
         }
     }
 
+    /// The configuration it runs with.
+    pub fn config(&self) -> &BridgeConfig {
+        &self.cfg
+    }
+
     /// Link options the unit granted in the last handshake (the default until one).
     pub fn options(&self) -> LinkOptions {
         self.options

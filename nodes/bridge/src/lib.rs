@@ -48,6 +48,12 @@
 //! histograms; the executor adds its own (`messages_in`, `handler_*_us`, ...).
 //! `--stats-every S` also logs those figures over each window of S seconds.
 //!
+//! ROS parameters (read-only: fixed at start or by the handshake): `link`, `link_kind`,
+//! `requested_period_us`, `sample_timeout_s`, `watchdog_ticks`, `host_drive`,
+//! `setpoint_timeout_ms`, `answer_deadline_fraction`, the link options asked for
+//! (`compact_samples`, `compact_commands`, `repeat`) and granted in the current session
+//! (`granted_*`), `use_sim_time`.
+//!
 //! ## Binary `pendulum-vunit`
 //!
 //! The virtual unit: not a ROS node; it speaks the protocol on a pty (prints the path, like a

@@ -21,7 +21,7 @@
 use pendulum_msgs::{RcpCommand, RcpSample, Time};
 use pendulum_runtime::stats::Histogram;
 use pendulum_runtime::topics::RigTopics;
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use crate::bridge::{describe, percentiles, Bridge};
 use crate::protocol::{
@@ -553,6 +553,37 @@ impl Node for BridgeNode {
             }
             _ => {}
         }
+    }
+
+    /// What the link runs with, as read-only parameters: the link, the timing, the unit's
+    /// watchdog, the host-side drive, the link options asked for and (`granted_*`) those the
+    /// unit granted in the current session. All fixed at start or by the handshake.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let c = self.bridge.config();
+        let granted = self.bridge.options();
+        let ro = ParamDecl::read_only;
+        let b = ParamValue::Bool;
+        let d = ParamValue::Double;
+        let i = |v: i64| ParamValue::Integer(v);
+        vec![
+            ro("link", ParamValue::String(self.cfg.link_name.clone()), "the unit's serial device or UDP address"),
+            ro("link_kind", ParamValue::String(match self.cfg.link {
+                LinkKind::Stream => "stream".into(),
+                LinkKind::Datagram => "datagram".into(),
+            }), "stream (COBS-framed byte stream) or datagram (UDP)"),
+            ro("requested_period_us", i(self.cfg.requested_period_us.into()), "sample period asked of the unit [µs] (0: the unit's)"),
+            ro("sample_timeout_s", d(self.cfg.sample_timeout_s), "no sample for this long with a session open: handshake again [s]"),
+            ro("watchdog_ticks", i(c.watchdog_ticks.into()), "the unit's command watchdog, sent in every command [ticks] (0: off)"),
+            ro("host_drive", b(c.drive.is_some()), "the cart's velocity loop runs in the bridge (the controller's acceleration becomes a BLDC duty)"),
+            ro("setpoint_timeout_ms", d(c.setpoint_timeout_ms), "with the drive: the last set-point is held this long without a new one [ms]"),
+            ro("answer_deadline_fraction", d(c.answer_deadline_fraction), "with the drive: a sample unanswered after this fraction of a period gets the held set-point"),
+            ro("compact_samples", b(c.link.compact_samples), "asked for: COMPACT_SAMPLE frames (protocol 1.1)"),
+            ro("compact_commands", b(c.link.compact_commands), "asked for: COMPACT_COMMAND frames (protocol 1.1)"),
+            ro("repeat", i(c.link.repeat.into()), "asked for: copies of every frame on the link"),
+            ro("granted_compact_samples", b(granted.compact_samples), "granted by the unit in this session"),
+            ro("granted_compact_commands", b(granted.compact_commands), "granted by the unit in this session"),
+            ro("granted_repeat", i(granted.repeat.into()), "granted by the unit in this session"),
+        ]
     }
 
     fn diagnostics(&self, r: &mut Report) {

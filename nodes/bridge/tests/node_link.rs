@@ -12,7 +12,7 @@ use pendulum_bridge::unit::{UnitConfig, VirtualUnit};
 use pendulum_bridge::{Bridge, BridgeConfig, DriveChain, Framing, Vunit, VunitConfig};
 use pendulum_model::Rig;
 use pendulum_msgs::{RcpCommand, RcpSample, Time};
-use pendulum_runtime::{Context, Finish, Message, Node, Report};
+use pendulum_runtime::{Context, Finish, Message, Node, ParamValue, Report};
 
 const MS: i64 = 1_000_000;
 
@@ -195,6 +195,14 @@ fn one_command_per_tick_held_set_point_then_silence_and_the_watchdog() {
     let mut h = Host::new(LinkKind::Datagram);
     let mut u = unit(Framing::Datagram);
     handshake(&mut h, &mut u);
+    // The link as read-only parameters: what the config asked for, what the unit granted.
+    let p = h.node.parameters();
+    let get = |n: &str| p.iter().find(|d| d.name == n).unwrap().value.clone();
+    assert_eq!(get("link_kind"), ParamValue::String("datagram".into()));
+    assert_eq!(get("host_drive"), ParamValue::Bool(true));
+    assert_eq!(get("granted_repeat"), ParamValue::Integer(2));
+    assert_eq!(get("repeat"), ParamValue::Integer(2));
+    assert!(p.iter().all(|d| d.read_only));
     // 500 ticks answered: every tick applies a command that answers the previous sample.
     let t = run_ticks(&mut h, &mut u, MS, 500, true);
     let st = u.unit().stats();
