@@ -6,7 +6,7 @@ use pendulum_controller::SampleIndex;
 use pendulum_msgs::rotary_io::RotaryChannelMap;
 use pendulum_msgs::{DiagnosticStatus, Header, JointState, RcpCommand, RcpSample};
 use pendulum_runtime::topics::RigTopics;
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use crate::{ControlMode, DeadbeatController, StepOutput};
 
@@ -238,6 +238,47 @@ impl Node for DeadbeatNode {
         r.value("solve_failures", s.failures);
         r.value("catches", s.catches);
         r.value("falls", s.falls);
+    }
+
+    /// The deadbeat design, read-only (the sequences are designed at start): horizon N,
+    /// period T, the smoothing element's ωn and ζ, the unit rate, the input weight.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let c = self.ctl.config();
+        let ro = ParamDecl::read_only;
+        let d = ParamValue::Double;
+        vec![
+            ro(
+                "horizon",
+                ParamValue::Integer(c.horizon as i64),
+                "N: samples to settle (≥ 6)",
+            ),
+            ro(
+                "period_s",
+                d(c.period_s),
+                "T: the deadbeat sample period [s]",
+            ),
+            ro(
+                "omega_n",
+                d(c.omega_n),
+                "ωn of the 2nd-order smoothing element [rad/s]",
+            ),
+            ro("zeta", d(c.zeta), "ζ of the smoothing element"),
+            ro(
+                "unit_rate_hz",
+                d(c.unit_rate_hz),
+                "the unit's sample rate [Hz]",
+            ),
+            ro(
+                "input_weight",
+                d(c.input_weight),
+                "r: weight on v_k² (N > 6)",
+            ),
+            ro(
+                "resolve_min_horizon",
+                ParamValue::Integer(c.resolve_min_horizon as i64),
+                "shrinking horizon: re-solved while at least this many samples remain",
+            ),
+        ]
     }
 
     fn stop(&mut self, _ctx: &mut Context<'_>) {

@@ -109,3 +109,16 @@ fn bad_joint_states_are_counted_and_answered_by_nothing() {
     assert_eq!(sig.position[5], 0.0, "swing-up");
     assert_eq!(b.report().level, pendulum_msgs::DiagnosticStatus::WARN);
 }
+
+/// The deadbeat design is visible as read-only parameters.
+#[test]
+fn the_design_is_a_set_of_read_only_parameters() {
+    use pendulum_runtime::{Node, ParamValue};
+    let d = DeadbeatConfig::default();
+    let p = deadbeat(vec![], None).parameters();
+    let get = |n: &str| p.iter().find(|x| x.name == n).unwrap().value.clone();
+    assert_eq!(get("horizon"), ParamValue::Integer(d.horizon as i64));
+    assert_eq!(get("omega_n"), ParamValue::Double(d.omega_n));
+    assert_eq!(get("period_s"), ParamValue::Double(d.period_s));
+    assert!(p.iter().all(|x| x.read_only));
+}

@@ -9,7 +9,7 @@
 use pendulum_model::Rig;
 use pendulum_msgs::{DiagnosticStatus, Header, Plan as PlanMsg, Time};
 use pendulum_runtime::topics::RigTopics;
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use crate::plan::{cache_key, make_plan, to_msg, PlanFile};
 use crate::planner::{PlanError, PlanRequest};
@@ -266,6 +266,55 @@ impl Node for PlannerNode {
         r.value("cache_hits", self.from_store);
         r.value("solves", self.solved);
         r.value("cache_errors", self.store_errors);
+    }
+
+    /// The start-up request and the gains' weights, read-only: a request on the `plan_request`
+    /// topic changes from, to, the input weight, intervals and scheme of one plan.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let s = &self.cfg.startup;
+        let ro = ParamDecl::read_only;
+        let text = |v: &str| ParamValue::String(v.to_string());
+        let d = ParamValue::Double;
+        vec![
+            ro("rig", text(&self.cfg.rig.name), "the rig the plans are for"),
+            ro(
+                "from",
+                text(&s.from),
+                "start-up transition: from this equilibrium",
+            ),
+            ro(
+                "to",
+                text(&s.to),
+                "start-up transition: to this equilibrium",
+            ),
+            ro(
+                "r_weight",
+                d(s.r_weight),
+                "input weight R of the cost ∫(1 + R u²) dt [s⁴/m²]",
+            ),
+            ro("scheme", text(&s.scheme.to_string()), "collocation scheme"),
+            ro(
+                "intervals",
+                ParamValue::Integer(s.intervals as i64),
+                "collocation intervals",
+            ),
+            ro(
+                "max_position_m",
+                d(s.limits.position),
+                "|y| bound of the plans [m]",
+            ),
+            ro(
+                "duration_guesses",
+                text(&format!("{:?}", s.duration_guesses)),
+                "initial guesses of T [s]",
+            ),
+            ro("gain_r", d(self.cfg.weights.r), "TVLQR input weight R"),
+            ro(
+                "gain_q",
+                text(&format!("{:?}", self.cfg.weights.q)),
+                "TVLQR state weights (diagonal of Q)",
+            ),
+        ]
     }
 
     fn stop(&mut self, _ctx: &mut Context<'_>) {

@@ -143,3 +143,16 @@ fn once_finishes_after_the_linger_and_a_bad_startup_fails() {
     assert_eq!(f.code, 1);
     assert!(f.reason.contains("sideways"), "{}", f.reason);
 }
+
+/// The start-up request and the gains' weights are visible as read-only parameters.
+#[test]
+fn the_startup_request_is_a_set_of_read_only_parameters() {
+    use pendulum_runtime::{Node, ParamValue};
+    let p = node(None).parameters();
+    let get = |n: &str| p.iter().find(|d| d.name == n).unwrap().value.clone();
+    assert_eq!(get("from"), ParamValue::String("down".into()));
+    assert_eq!(get("to"), ParamValue::String("up".into()));
+    assert_eq!(get("r_weight"), ParamValue::Double(0.1));
+    assert_eq!(get("intervals"), ParamValue::Integer(30));
+    assert!(p.iter().all(|d| d.read_only));
+}
