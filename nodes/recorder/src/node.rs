@@ -10,7 +10,9 @@ use std::collections::BTreeMap;
 
 use pendulum_msgs::{DiagnosticStatus, Time};
 use pendulum_runtime::topics::{self, RigTopics};
-use pendulum_runtime::{Context, Message, MsgKind, Node, Origin, Ports, Qos, Report};
+use pendulum_runtime::{
+    Context, Message, MsgKind, Node, Origin, ParamDecl, ParamValue, Ports, Qos, Report,
+};
 
 use crate::writer::Sink;
 use crate::{BagError, BagWriter, ChannelId, GapTracker, RECORDING_METADATA, RUN_METADATA};
@@ -388,6 +390,34 @@ impl<W: Sink + 'static> Node for RecorderNode<W> {
         }
     }
 
+    /// What is recorded, read-only: the topics, the duration and the run's metadata.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        let topics: Vec<&str> = self.recorded.iter().map(|r| r.topic.as_str()).collect();
+        vec![
+            ParamDecl::read_only(
+                "topics",
+                ParamValue::String(topics.join(",")),
+                "the topics recorded",
+            ),
+            ParamDecl::read_only(
+                "duration_s",
+                ParamValue::Double(self.duration_s.unwrap_or(0.0)),
+                "the recording ends after this long [s] (0: when shut down)",
+            ),
+            ParamDecl::read_only(
+                "metadata",
+                ParamValue::String(
+                    self.run_meta
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(","),
+                ),
+                "the run's metadata written into the file",
+            ),
+        ]
+    }
+
     fn diagnostics(&self, r: &mut Report) {
         let (mut messages, mut gaps, mut missing) = (0, 0, 0);
         for s in self.gaps.topics().values() {
@@ -463,6 +493,21 @@ mod tests {
     fn node() -> RecorderNode<Cursor<Vec<u8>>> {
         let w = BagWriter::new(Cursor::new(Vec::new()), std::path::Path::new("mem.mcap")).unwrap();
         RecorderNode::new("rig", w, BTreeMap::new(), None).unwrap()
+    }
+
+    #[test]
+    fn what_is_recorded_is_a_set_of_read_only_parameters() {
+        let p = node().parameters();
+        let get = |n: &str| p.iter().find(|d| d.name == n).unwrap().value.clone();
+        let ParamValue::String(topics) = get("topics") else {
+            panic!("topics is a string")
+        };
+        assert!(
+            topics.split(',').any(|t| t == "/rig/rcp/command"),
+            "{topics}"
+        );
+        assert_eq!(get("duration_s"), ParamValue::Double(0.0));
+        assert!(p.iter().all(|d| d.read_only));
     }
 
     fn sample(seq: u32) -> Message {

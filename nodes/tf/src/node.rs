@@ -3,7 +3,7 @@
 
 use pendulum_msgs::{DiagnosticStatus, JointState, StringMsg, TfMessage};
 use pendulum_runtime::topics::{self, RigTopics};
-use pendulum_runtime::{Context, Message, Node, Ports, Qos, Report};
+use pendulum_runtime::{Context, Message, Node, ParamDecl, ParamValue, Ports, Qos, Report};
 
 use crate::frames::Plant;
 
@@ -101,6 +101,15 @@ impl Node for TfNode {
         }
     }
 
+    /// The publishing period, read-only.
+    fn parameters(&self) -> Vec<ParamDecl> {
+        vec![ParamDecl::read_only(
+            "period_s",
+            ParamValue::Double(self.period_ns as f64 * 1e-9),
+            "/tf is published at most once per this period of stamps, per tree [s] (0: every state)",
+        )]
+    }
+
     fn diagnostics(&self, r: &mut Report) {
         let level = if self.rejected > 0 {
             DiagnosticStatus::WARN
@@ -126,6 +135,19 @@ mod tests {
     use pendulum_model::rig::builtin;
     use pendulum_model::{CartPendulum, Rig};
     use pendulum_msgs::Time;
+
+    #[test]
+    fn the_period_is_a_read_only_parameter() {
+        let rig = Rig::from_yaml_str(builtin::TRIPLE_TABLE2).unwrap();
+        let plant = Plant::Cart(CartPendulum::new(&rig).unwrap());
+        let n = TfNode::new("cart_pendulum", plant, crate::urdf::cart_urdf(&rig), 0.01);
+        let p = n.parameters();
+        assert_eq!(p.len(), 1);
+        assert_eq!(
+            (p[0].name.as_str(), &p[0].value, p[0].read_only),
+            ("period_s", &ParamValue::Double(0.01), true)
+        );
+    }
 
     #[test]
     fn publishes_the_description_once_and_decimates_by_stamp() {
