@@ -287,6 +287,13 @@ impl ParamServices {
     /// edge-triggered). A request that cannot be decoded or answered is logged and skipped.
     /// The changes a set applies are published on `/parameter_events` stamped `now`.
     pub fn serve(&mut self, node: &mut dyn AnyNode, now: pendulum_msgs::Time) {
+        // The node's values as they are now (a handshake, a redesign or a tap changes
+        // them); declarations are matched by name, the executor's own (use_sim_time) kept.
+        for d in node.parameters() {
+            if let Some(mine) = self.decls.iter_mut().find(|m| m.name == d.name) {
+                mine.value = d.value;
+            }
+        }
         let who = self.node_name.clone();
         let warn = |what: &str, e: &dyn std::fmt::Display| log::warn!("{who}: {what}: {e}");
         loop {

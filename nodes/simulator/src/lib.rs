@@ -33,7 +33,8 @@
 //!
 //! ROS parameters (`ros2 param list /<ns>/sim`): `rate_hz`, `substeps`, `lockstep`,
 //! `duration_s`, `watchdog_ticks` (read-only, fixed at start), `encoder_noise_counts`
-//! (settable while it runs, from the next sample on), `use_sim_time`.
+//! (settable while it runs, from the next sample on), `tap_rad_s` (fault injection: each set
+//! adds that rate to θ̇1, the rotary pendulum's α̇, before the next sample), `use_sim_time`.
 //!
 //! ## Tick semantics (the unit's)
 //!
@@ -343,6 +344,15 @@ impl Simulator {
         check_timing(self.cfg.rate_hz, self.cfg.substeps, counts)?;
         self.cfg.encoder_noise_counts = counts;
         Ok(())
+    }
+
+    /// Adds `d_rate` \[rad/s\] to θ̇1, the bottom link's rate, before the next tick (a tap on
+    /// the pendulum: fault injection). A non-finite value is ignored.
+    pub fn kick(&mut self, d_rate: f64) {
+        let n = self.model.n_links();
+        if d_rate.is_finite() {
+            self.x[n + 2] += d_rate;
+        }
     }
 
     /// A simulator of `rig` starting from state `x0` (length 2N+3, see

@@ -224,6 +224,10 @@ pub struct SimNode {
     overruns: u64,
     next_tick: Time,
     started: bool,
+    /// A tap set as a parameter, applied before the next tick \[rad/s\].
+    tap: Option<f64>,
+    /// The last tap applied \[rad/s\] (what the parameter reads back).
+    last_tap: f64,
 }
 
 impl SimNode {
@@ -245,6 +249,8 @@ impl SimNode {
             overruns: 0,
             next_tick: Time::default(),
             started: false,
+            tap: None,
+            last_tap: 0.0,
         }
     }
 
@@ -277,6 +283,14 @@ impl SimNode {
         {
             ctx.finish(0, "duration reached");
             return;
+        }
+        if let Some(v) = self.tap.take() {
+            log::info!("tap {v} rad/s at {:.3} s", self.plant.time());
+            match &mut self.plant {
+                Plant::Cart(s) => s.kick(v),
+                Plant::Rotary(r) => r.kick(v),
+            }
+            self.last_tap = v;
         }
         if let Plant::Rotary(r) = &mut self.plant {
             while self
@@ -444,6 +458,12 @@ impl Node for SimNode {
                 "std of the additive encoder noise [counts] (0: quantisation only)",
             )
             .double_range(0.0, 100.0, 0.0),
+            ParamDecl::new(
+                "tap_rad_s",
+                ParamValue::Double(self.last_tap),
+                "fault injection: each set adds this to the bottom link's rate (θ̇1; the rotary pendulum's α̇) before the next sample [rad/s]",
+            )
+            .double_range(-50.0, 50.0, 0.0),
         ]
     }
 
@@ -451,6 +471,10 @@ impl Node for SimNode {
         match (name, value) {
             ("encoder_noise_counts", ParamValue::Double(v)) => {
                 self.plant.set_encoder_noise(*v).map_err(|e| e.to_string())
+            }
+            ("tap_rad_s", ParamValue::Double(v)) => {
+                self.tap = Some(self.tap.unwrap_or(0.0) + v);
+                Ok(())
             }
             _ => Err(format!("{name} cannot be changed while the node runs")),
         }

@@ -330,4 +330,12 @@ fn parameters_show_the_timing_and_change_the_noise() {
     assert!(quiet && noisy);
     assert!(sim.set_encoder_noise(-1.0).is_err());
     assert_eq!(sim.config().encoder_noise_counts, 5.0);
+
+    // A tap (fault injection): accepted by the node; on the simulator it adds to θ̇1.
+    node.set_parameter("tap_rad_s", &ParamValue::Double(1.0))
+        .unwrap();
+    let mut sim = Simulator::new(&rig(), SimConfig::default(), &hanging()).unwrap();
+    sim.kick(1.0);
+    let v = sim.tick(&[], Time::default()).true_state.velocity[1];
+    assert!((v - 1.0).abs() < 0.05, "θ̇1 = {v} after a 1 rad/s tap");
 }
