@@ -377,8 +377,9 @@ impl<P: Copy> ChainCoeffs<P> {
     /// Joint accelerations θ̈ \[rad/s²\] at relative angles θ \[rad\], rates θ̇ \[rad/s\]
     /// (length ≥ N each) and cart acceleration u \[m/s²\], into `out` (length ≥ N), in any
     /// [`Scalar`], dispatched to the link count as a constant (fixed-size arrays, loops the
-    /// compiler unrolls). False if a slice is short or the mass matrix is not numerically
-    /// positive definite (only possible for non-finite input); `out` is then NaN.
+    /// compiler unrolls). False if a slice is shorter than N (`out` untouched) or the mass
+    /// matrix is not numerically positive definite (only possible for non-finite input;
+    /// `out` is then NaN).
     pub fn accelerations<S: Scalar>(
         &self,
         theta: &[S],
