@@ -50,17 +50,24 @@ def stop_all(*procs):
     return codes
 
 
-def balance_loop(tmp_path, domain, bag, duration):
+# The hanging equilibrium: stable, so a loop whose outputs are latched off stays near it and a
+# restarted controller finds it there (within its 30° fault bound) whenever it starts.
+HANGING = ["--equilibrium", "down-down-down"]
+
+
+def balance_loop(tmp_path, domain, bag, duration, hanging=False):
     """Recorder, estimator, controller (balancing from its first joint state) and a real-time
-    simulator started last, θ1 = 2° off upright."""
+    simulator started last, θ1 = 2° off upright (or, `hanging`, 2° off hanging)."""
     rec = harness.Proc("recorder", ["pendulum-recorder", "--out", bag], domain, tmp_path)
     rec.wait_for_output("recording")
     est = harness.Proc("estimator", ["pendulum-estimator", "--rig", RIG, *RT], domain, tmp_path)
     ctl = harness.Proc("controller", ["pendulum-controller", "--rig", RIG, "--autostart",
-                                      "balance", *RT], domain, tmp_path)
-    sim = harness.Proc("sim", ["pendulum-sim", "--rig", RIG, "--duration", duration, "--theta",
-                               "2,0,0", "--wait-subscribers", 3, "--rt-priority", "60"],
+                                      "balance", *(HANGING if hanging else []), *RT],
                        domain, tmp_path)
+    theta = "-178,0,0" if hanging else "2,0,0"
+    sim = harness.Proc("sim", ["pendulum-sim", "--rig", RIG, "--duration", duration,
+                               f"--theta={theta}", "--wait-subscribers", 3, "--rt-priority",
+                               "60"], domain, tmp_path)
     sim.wait_for_output("starting", timeout=60)
     return rec, est, ctl, sim
 
@@ -68,18 +75,19 @@ def balance_loop(tmp_path, domain, bag, duration):
 def test_killed_controller_trips_the_simulators_watchdog_and_a_restart_stays_off(tmp_path):
     domain = harness.new_domain()
     bag = tmp_path / "run.mcap"
-    rec, est, ctl, sim = balance_loop(tmp_path, domain, bag, 120)
+    rec, est, ctl, sim = balance_loop(tmp_path, domain, bag, 120, hanging=True)
     ctl2 = None
     try:
         time.sleep(2.0)
         ctl.kill()  # SIGKILL: no goodbye
         time.sleep(1.0)
         # A restarted controller, told to balance by --autostart (not an operator's start). It
-        # commands from its first joint state on; the simulator is stopped 3 s after that.
+        # commands (armed: the pendulum hangs within its bound) from its first joint state on;
+        # the simulator is stopped 5 s after that.
         ctl2 = harness.Proc("controller2", ["pendulum-controller", "--rig", RIG, "--autostart",
-                                            "balance", *RT], domain, tmp_path)
+                                            "balance", *HANGING, *RT], domain, tmp_path)
         ctl2.wait_for_output("autostart at", timeout=60)
-        time.sleep(3.0)
+        time.sleep(5.0)
         assert sim.stop(timeout=30) == 0, sim.output()
         codes = stop_all(ctl2, est, rec)
         assert codes == {"controller2": 0, "estimator": 0, "recorder": 0}, codes
