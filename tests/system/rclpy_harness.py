@@ -92,8 +92,21 @@ class Peer:
         end = time.monotonic() + timeout
         while not cond():
             if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}; "
+                                     f"{self.graph_report()}")
             self.executor.spin_once(timeout_sec=0.02)
+
+    def graph_report(self):
+        """What this participant knows (for a failure message): the nodes in rclpy's graph and,
+        per subscribed topic, the publishers in the graph and the writers our reader matched."""
+        nodes = sorted(f"{ns}/{n}".replace("//", "/")
+                       for n, ns in self.node.get_node_names_and_namespaces())
+        topics = []
+        for topic, sub in self.subscriptions.items():
+            pubs = sorted(f"{i.node_namespace}/{i.node_name}".replace("//", "/")
+                          for i in self.node.get_publishers_info_by_topic(topic))
+            topics.append(f"{topic}: publishers {pubs}, matched {sub.get_publisher_count()}")
+        return f"rclpy's graph: nodes {nodes}; " + "; ".join(topics)
 
     def spin_while(self, proc, timeout, what):
         """Spins while process `proc` (harness.Proc) runs."""
