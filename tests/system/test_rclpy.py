@@ -166,7 +166,12 @@ def test_operator_commands_and_parameters(tmp_path):
         ("get_parameters", GetParameters), ("set_parameters", SetParameters))}
     est_get = peer.node.create_client(GetParameters, f"{NS}/estimator/get_parameters")
     events = peer.collect(ParameterEvent, "/parameter_events", rh.keep_all_qos())
+    status = peer.collect(ControllerStatus, f"{NS}/controller/status", rh.keep_all_qos())
+    diags = peer.collect(DiagnosticArray, "/diagnostics", rh.keep_all_qos())
 
+    bag = tmp_path / "parameters.mcap"
+    rec = harness.Proc("recorder", ["pendulum-recorder", "--out", bag], domain, tmp_path)
+    rec.wait_for_output("recording")
     est = harness.Proc("estimator", ["pendulum-estimator", "--rig", harness.RIG], domain, tmp_path)
     # No autostart: nothing moves until `start`.
     ctl = harness.Proc("controller", ["pendulum-controller", "--rig", harness.RIG], domain, tmp_path)
@@ -214,16 +219,22 @@ def test_operator_commands_and_parameters(tmp_path):
         d = peer.call(srv["describe_parameters"], DescribeParameters.Request(
             names=["q_theta1", "r"])).descriptors
         assert [x.name for x in d] == ["q_theta1", "r"] and not d[1].read_only
+        peer.spin_until(lambda: gain_reports(diags, node), 20, "the controller's diagnostics")
+        r_old, k_old = gain_reports(diags, node)[0]
+        assert r_old == 1.0
         r = set_param(peer, srv["set_parameters"], "r", 10.0)
         assert r.successful, r.reason
         peer.spin_until(lambda: said("r = 10: LQR at"), 20, "the redesigned gain")
+        peer.spin_until(lambda: gain_reports(diags, node)[-1][0] == 10.0, 20,
+                        "the new gain on /diagnostics")
 
         # The simulator's and the estimator's parameters: timing and filter read-only, the
         # simulated encoder noise settable while the simulator runs.
         v = peer.call(sim_srv["get_parameters"], GetParameters.Request(
-            names=["rate_hz", "lockstep", "watchdog_ticks", "encoder_noise_counts"])).values
-        assert (v[0].double_value, v[1].bool_value, v[2].integer_value, v[3].double_value) == (
-            1000.0, False, 100, 0.0), v
+            names=["rate_hz", "lockstep", "watchdog_ticks", "encoder_noise_counts",
+                   "param_error"])).values
+        assert (v[0].double_value, v[1].bool_value, v[2].integer_value, v[3].double_value,
+                v[4].double_value) == (1000.0, False, 100, 0.0, 0.0), v
         r = set_param(peer, sim_srv["set_parameters"], "rate_hz", 500.0)
         assert not r.successful and "read-only" in r.reason, r.reason
         r = set_param(peer, sim_srv["set_parameters"], "encoder_noise_counts", 0.5)
@@ -248,6 +259,11 @@ def test_operator_commands_and_parameters(tmp_path):
         r = set_param(peer, srv["set_parameters"], "max_rate", 50.0)
         assert not r.successful and "only change while the controller is idle" in r.reason, r.reason
         assert "it is balance" in r.reason, r.reason
+        # A tap on the pendulum (the simulator's fault injection): the new gain at work.
+        r = set_param(peer, sim_srv["set_parameters"], "tap_rad_s", 0.2)
+        assert r.successful, r.reason
+        peer.spin_until(lambda: sum(1 for s in status if s.armed and abs(s.u) > 1e-3) >= 300,
+                        30, "300 balancing commands after the tap")
 
         # stop: safe stop; reset: idle, outputs off again.
         operator.publish(String(data="stop"))
@@ -268,8 +284,73 @@ def test_operator_commands_and_parameters(tmp_path):
             ["state_timeout_s"], ["r"], ["max_rate"]]
     finally:
         codes = stop_all(sim, ctl, est)
+        peer.spin_for(0.3)
+        rec_code = rec.stop()
         peer.close()
     assert all(c == 0 for c in codes), (codes, ctl.output())
+    assert rec_code == 0, rec.output()
+
+    # The recording shows which gain ran: the controller's /diagnostics carry the gain in use
+    # and its weights (r = 1 until the set, r = 10 after), and the recorded commands follow
+    # the new gain, not the old.
+    gains = gain_reports(recorded(bag, "/diagnostics"), node)
+    assert all(g in ((1.0, k_old), gains[-1]) for g in gains), gains
+    assert gains[-1][0] == 10.0 and gains[-1][1] != k_old
+    k_new = gains[-1][1]
+    logged = next(m.msg for m in logs if m.name == "cart_pendulum.controller"
+                  and "r = 10: LQR at" in m.msg)
+    assert max(abs(a - b) for a, b in zip(parse_list(logged.split("K = ")[1].split("]")[0]),
+                                          k_new)) <= 5e-4, (logged, k_new)
+    assert balance_law_residual(bag, k_new) < 1e-9
+    assert balance_law_residual(bag, k_old) > 1e-3
+
+
+def gain_reports(diagnostics, node):
+    """(r, gain) of each /diagnostics report of the balance controller `node`, in order."""
+    reports = [{v.key: v.value for v in s.values} for d in diagnostics for s in d.status
+               if s.name == node]
+    return [(float(rep["r"]), parse_list(rep["gain"])) for rep in reports if "gain" in rep]
+
+
+def secs(t):
+    """A stamp in seconds, computed as `pendulum_msgs::Time::as_secs_f64` computes it."""
+    return float(t.sec) + float(t.nanosec) * 1e-9
+
+
+def parse_list(text):
+    """`[a, b, …]` (or `a, b, …`) as floats."""
+    return [float(v) for v in text.strip("[] ").split(",")]
+
+
+def balance_law_residual(bag, k):
+    """How far the recorded balance commands are from u = −K (x − x_eq) − k_∫ ∫y dt at the
+    upright equilibrium (x_eq = 0), with the gain K = `k` (length 2N+3, the last entry on ∫y):
+    the largest mismatch [m/s²] over consecutive armed steps. The integral's value is not
+    published; its increment is, y·dt, so the check is on the change of u + K x between two
+    consecutive joint states, which must equal −k_∫ y dt, with dt as the controller takes it
+    (the difference of the stamps in seconds as doubles: at 1.8e9 s since the epoch that
+    difference is good to about 2e-7 s, which moves ∫y by more than the tolerance)."""
+    states = recorded(bag, f"{NS}/joint_states")
+    index = {ns(m.header.stamp): i for i, m in enumerate(states)}
+    steps = [m for m in recorded(bag, f"{NS}/controller/status")
+             if m.armed and m.mode == "balance"]
+    worst, pairs = 0.0, 0
+    prev = None
+    for st in steps:
+        i = index[ns(st.header.stamp)]
+        js = states[i]
+        x = list(js.position) + list(js.velocity)
+        n = len(js.position) - 1
+        for j in range(1, n + 1):
+            x[j] = math.remainder(x[j], 2 * math.pi)
+        e = st.u + sum(kj * xj for kj, xj in zip(k, x))
+        if prev is not None and prev[0] == i - 1:
+            dt = min(max(secs(js.header.stamp) - secs(states[i - 1].header.stamp), 0.0), 0.1)
+            worst = max(worst, abs((e - prev[1]) + k[2 * n + 2] * js.position[0] * dt))
+            pairs += 1
+        prev = (i, e)
+    assert pairs >= 300, pairs
+    return worst
 
 
 def test_lockstep_swingup_clock_and_pendulum_msgs(tmp_path):

@@ -197,6 +197,23 @@ fn weight_names(n: usize) -> Vec<String> {
     out
 }
 
+/// Numbers written `[a, b, …]`, each in Rust's shortest form that parses back to the same
+/// `f64`.
+struct RoundTrip<'a>(&'a [f64]);
+
+impl std::fmt::Display for RoundTrip<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("[")?;
+        for (i, v) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            write!(f, "{v:?}")?;
+        }
+        f.write_str("]")
+    }
+}
+
 /// Logs a balance gain the way the start-up line does.
 fn log_gain(what: &str, lq: &LqBalance) {
     log::info!(
@@ -858,8 +875,15 @@ impl Node for ControllerNode {
         r.value("commands", self.seq);
         r.value("bad_states", self.bad_states);
         r.value("inferred_sample_sequences", self.inferred);
-        if matches!(self.law, Law::Swingup(_)) {
-            r.value("plans_refused", refused);
+        match &self.law {
+            // The gain in use and the weights it was designed with, each number in its
+            // shortest round-trip form, so that a recording shows exactly which law ran.
+            Law::Balance(b) => {
+                r.value("gain", RoundTrip(b.lq.gain()));
+                r.value("q", RoundTrip(&b.lq.config().weights.q));
+                r.value("r", b.lq.config().weights.r);
+            }
+            Law::Swingup(_) => r.value("plans_refused", refused),
         }
     }
 
@@ -928,6 +952,59 @@ impl Node for ControllerNode {
                     .double_range(1e-6, 1e6, 0.0)
                     .constraints(redesign),
             );
+        }
+        if let Law::Swingup(s) = &self.law {
+            // Fixed at start: the plan's time-varying gains and the balance after it are
+            // designed once, when the plan is accepted.
+            let l = &s.limits;
+            let ro = |name: &str, v: f64, what: &str| {
+                ParamDecl::read_only(name, ParamValue::Double(v), what)
+            };
+            p.push(ro(
+                "max_tracking_error",
+                l.max_tracking_error,
+                "safe stop while tracking when the largest |θ − θ*| exceeds this [rad]",
+            ));
+            p.push(ro(
+                "max_balance_angle",
+                l.max_balance_angle,
+                "safe stop in balance when a joint is further than this from the target [rad]",
+            ));
+            p.push(ro(
+                "feedforward_lead",
+                l.feedforward_lead,
+                "how far ahead u*(τ) is evaluated [s]",
+            ));
+            p.push(ro(
+                "start_after_s",
+                s.start_after_s,
+                "the autostart comes this long after the plan arrived [s of sample time]",
+            ));
+            p.push(ParamDecl::read_only(
+                "hold_at_start",
+                ParamValue::Bool(s.hold_at_start),
+                "balance at the plan's start from its arrival until the autostart",
+            ));
+            p.push(ParamDecl::read_only(
+                "balance_gain",
+                ParamValue::String(if s.balance_weights.is_some() { "lqr" } else { "plan" }.into()),
+                "the balance after the swing-up: lqr (the LQR of the weights below at the plan's end) or plan (the plan's gain K(T))",
+            ));
+            if let Some(w) = &s.balance_weights {
+                let n = s.model.n_links();
+                for (name, &q) in weight_names(n).iter().zip(&w.q) {
+                    p.push(ro(
+                        name,
+                        q,
+                        "LQ state weight (diagonal of Q) of the balance after the swing-up [1/unit² of the state]",
+                    ));
+                }
+                p.push(ro(
+                    "r",
+                    w.r,
+                    "LQ input weight R of the balance after the swing-up [s⁴/m²]",
+                ));
+            }
         }
         p
     }

@@ -447,6 +447,26 @@ fn a_weight_set_while_idle_redesigns_the_gain() {
         assert!(e.contains("refused"), "{e}");
     });
     assert_eq!(r_of(&set), Some(ParamValue::Double(10.0)));
+    // /diagnostics reports the gain in use and its weights, exactly (what a recording shows).
+    let reported = |b: &Bench<ControllerNode>, key: &str| {
+        b.report()
+            .values
+            .iter()
+            .find(|kv| kv.key == key)
+            .map(|kv| kv.value.clone())
+            .unwrap_or_else(|| panic!("no {key} in the report"))
+    };
+    let parse = |s: String| -> Vec<f64> {
+        s.trim_matches(['[', ']'])
+            .split(", ")
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let designed_gain = designed.node().balance_gain().unwrap().to_vec();
+    assert_eq!(parse(reported(&set, "gain")), designed_gain);
+    assert_ne!(parse(reported(&default, "gain")), designed_gain);
+    assert_eq!(reported(&set, "r"), "10");
+    assert_eq!(parse(reported(&set, "q")), LqConfig::upright(3).weights.q);
     let u = |b: &mut Bench<ControllerNode>| {
         operator(b, 0.0005, "start");
         b.input(TS, IN_SAMPLE, sample(1, 0.0));

@@ -32,7 +32,8 @@
 //! torque N m), and `--impulse S:R` taps the pendulum (adds R rad/s to α̇ at sim time S).
 //!
 //! ROS parameters (`ros2 param list /<ns>/sim`): `rate_hz`, `substeps`, `lockstep`,
-//! `duration_s`, `watchdog_ticks` (read-only, fixed at start), `encoder_noise_counts`
+//! `duration_s`, `watchdog_ticks`, `param_error`, `param_seed` (the plant's parameter error
+//! and its seed, `--param-error`) (read-only, fixed at start), `encoder_noise_counts`
 //! (settable while it runs, from the next sample on), `tap_rad_s` (fault injection: each set
 //! adds that rate to θ̇1, the rotary pendulum's α̇, before the next sample), `use_sim_time`.
 //!
@@ -331,6 +332,8 @@ pub struct Simulator {
     stats: SimStats,
     rng: pendulum_model::SplitMix64,
     names: Vec<String>,
+    /// (fraction, seed) the simulated rig was perturbed with ((0, 0): the rig file's).
+    param_error: (f64, u64),
 }
 
 impl Simulator {
@@ -392,7 +395,22 @@ impl Simulator {
             names,
             model,
             cfg,
+            param_error: (0.0, 0),
         })
+    }
+
+    /// Notes that the rig this simulator was built on is a rig file's with its link
+    /// parameters perturbed by up to ±`fraction`, drawn with `seed` (what
+    /// [`Simulator::param_error`] reports; the simulation itself is unchanged).
+    pub fn with_param_error(mut self, fraction: f64, seed: u64) -> Self {
+        self.param_error = (fraction, seed);
+        self
+    }
+
+    /// (fraction, seed) of the perturbation the simulated rig differs from its rig file by
+    /// ((0, 0): none).
+    pub fn param_error(&self) -> (f64, u64) {
+        self.param_error
     }
 
     /// Sample period [s].

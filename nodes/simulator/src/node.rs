@@ -86,7 +86,8 @@ impl Plant {
             frame_id: s.frame_id.clone(),
             watchdog_ticks: s.watchdog_ticks,
         };
-        Ok(Plant::Cart(Box::new(Simulator::new(&rig, cfg, &x0)?)))
+        let sim = Simulator::new(&rig, cfg, &x0)?.with_param_error(s.param_error, s.param_seed);
+        Ok(Plant::Cart(Box::new(sim)))
     }
 
     /// Sample period [s].
@@ -420,10 +421,14 @@ impl Node for SimNode {
         }
     }
 
-    /// The timing and the unit's watchdog are fixed at start (read-only); the encoder noise
-    /// may change while it runs, from the next sample on.
+    /// The timing, the plant's parameter error and the unit's watchdog are fixed at start
+    /// (read-only); the encoder noise may change while it runs, from the next sample on.
     fn parameters(&self) -> Vec<ParamDecl> {
         let (rate_hz, substeps, noise, watchdog) = self.plant.timing();
+        let param_error = match &self.plant {
+            Plant::Cart(s) => s.param_error(),
+            Plant::Rotary(_) => (0.0, 0),
+        };
         vec![
             ParamDecl::read_only(
                 "rate_hz",
@@ -446,6 +451,17 @@ impl Node for SimNode {
                 "duration_s",
                 ParamValue::Double(self.cfg.duration_s.unwrap_or(0.0)),
                 "the run ends after this much simulated time [s] (0: when shut down)",
+            ),
+            ParamDecl::read_only(
+                "param_error",
+                ParamValue::Double(param_error.0),
+                "the plant's link masses, lengths, centres of mass and inertias each differ from the rig file's by a uniform draw in ±this fraction (0: the rig file's)",
+            )
+            .double_range(0.0, 0.5, 0.0),
+            ParamDecl::read_only(
+                "param_seed",
+                ParamValue::Integer(param_error.1 as i64),
+                "the seed of that draw",
             ),
             ParamDecl::read_only(
                 "watchdog_ticks",
