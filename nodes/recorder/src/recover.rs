@@ -66,11 +66,22 @@ impl fmt::Display for RecoverReport {
             writeln!(f, "    {topic}: {n}")?;
         }
         for c in &self.end.skipped {
-            writeln!(
-                f,
-                "  LOST: the chunk at byte {} ({} bytes) is damaged and was skipped: {}",
-                c.offset, c.bytes, c.detail
-            )?;
+            if c.framing {
+                writeln!(
+                    f,
+                    "  LOST: bytes {}..{} ({} bytes), where the record framing is broken: {}",
+                    c.offset,
+                    c.offset + c.bytes,
+                    c.bytes,
+                    c.detail
+                )?;
+            } else {
+                writeln!(
+                    f,
+                    "  LOST: the chunk at byte {} ({} bytes) is damaged and was skipped: {}",
+                    c.offset, c.bytes, c.detail
+                )?;
+            }
         }
         if self.orphan_messages > 0 {
             writeln!(
@@ -108,7 +119,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, BagError> {
 }
 
 /// [`recover`] from an opened scanner to any output; returns the output too.
-pub(crate) fn recover_to<R: Read, W: Write + Seek>(
+pub(crate) fn recover_to<R: Read + Seek, W: Write + Seek>(
     scanner: Scanner<R>,
     out: W,
     input: &Path,
@@ -339,6 +350,12 @@ mod tests {
         }
     }
 
+    /// The messages of the synthetic bag without those of its `k`-th flushed chunk.
+    fn all_but_chunk(msgs: &[Msg], checkpoints: &[(u64, usize)], k: usize) -> Vec<Msg> {
+        let (from, to) = (checkpoints[k].1, checkpoints[k + 1].1);
+        msgs[..from].iter().chain(&msgs[to..]).cloned().collect()
+    }
+
     fn recover_bytes(input: &[u8]) -> Result<(RecoverReport, Vec<u8>), BagError> {
         let path = Path::new("in.mcap");
         let scanner = Scanner::new(Cursor::new(input), input.len() as u64, path)?;
@@ -484,14 +501,60 @@ mod tests {
         assert!(report.to_string().contains("LOST: the chunk at byte"));
         let got = strict_read(&out);
         // Every message but the 40 of that chunk, in order.
-        let (lost_from, lost_to) = (checkpoints[2].1, checkpoints[3].1);
-        let want: Vec<Msg> = msgs[..lost_from]
-            .iter()
-            .chain(&msgs[lost_to..])
-            .cloned()
-            .collect();
+        let want = all_but_chunk(&msgs, &checkpoints, 2);
         assert_eq!(got.len(), want.len());
         assert!(got == want, "all other chunks kept whole");
+    }
+
+    /// A damaged length of the third chunk record: its length runs past the end of the file
+    /// (high byte), or is one byte short (the chunk does not decode and the next record
+    /// would start one byte early). Either way that chunk is lost, the reader finds the next
+    /// intact chunk by searching forward, and every other message is kept, in order.
+    #[test]
+    fn a_broken_chunk_length_loses_that_chunk_and_reading_resumes_at_the_next() {
+        let (bytes, msgs, checkpoints) = synthetic_bag();
+        let start = checkpoints[2].0 as usize;
+        assert_eq!(bytes[start], mcap::records::op::CHUNK);
+        let len = u64::from_le_bytes(bytes[start + 1..start + 9].try_into().unwrap());
+        let want = all_but_chunk(&msgs, &checkpoints, 2);
+        for (what, damaged) in [("past the end", len | 1 << 56), ("one short", len - 1)] {
+            let mut b = bytes.clone();
+            b[start + 1..start + 9].copy_from_slice(&damaged.to_le_bytes());
+            let (report, out) = recover_bytes(&b).unwrap();
+            assert_eq!(report.end.reason, StopReason::Complete, "{what}: {report}");
+            let framing: Vec<_> = report.end.skipped.iter().filter(|s| s.framing).collect();
+            assert_eq!(framing.len(), 1, "{what}: {report}");
+            // The search resumed at the fourth chunk.
+            assert_eq!(
+                framing[0].offset + framing[0].bytes,
+                checkpoints[3].0,
+                "{what}: {report}"
+            );
+            assert!(
+                report
+                    .to_string()
+                    .contains("where the record framing is broken"),
+                "{what}: {report}"
+            );
+            let got = strict_read(&out);
+            assert_eq!(got.len(), want.len(), "{what}");
+            assert!(got == want, "{what}: all other chunks kept whole");
+        }
+    }
+
+    /// Damage in the last chunk's framing: nothing intact follows but the metadata and the
+    /// data end records, which the search finds; the messages before it are all kept.
+    #[test]
+    fn a_broken_last_chunk_keeps_everything_before_it() {
+        let (bytes, msgs, checkpoints) = synthetic_bag();
+        let (last_at, kept) = checkpoints[checkpoints.len() - 2];
+        let mut b = bytes.clone();
+        b[last_at as usize + 8] ^= 0x40;
+        let (report, out) = recover_bytes(&b).unwrap();
+        assert_eq!(report.end.reason, StopReason::Complete, "{report}");
+        let got = strict_read(&out);
+        assert_eq!(got.len(), kept, "{report}");
+        assert_prefix(&got, &msgs, "last chunk broken");
     }
 
     #[test]

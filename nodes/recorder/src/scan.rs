@@ -6,13 +6,17 @@
 //! chunk is decoded whole, its CRC checked, before any of its records is handed on, so a
 //! damaged chunk contributes nothing. A chunk whose record framing (opcode and length) is
 //! intact but whose contents are damaged (a bad CRC, bad compressed data) is skipped and
-//! listed in [`ScanEnd::skipped`], and reading goes on with the next record; damage that
-//! breaks the framing stops the reading. What the visitor sees is every record of every good
-//! chunk up to the stopping point, in file order. Index records are skipped; reading ends at
-//! the `DataEnd` record (the summary section after it repeats what was read).
+//! listed in [`ScanEnd::skipped`], and reading goes on with the next record. Damage that
+//! breaks the framing (a record whose length runs past the end of the file, an unknown opcode,
+//! a record that does not parse) makes the reader search forward for the next intact record
+//! it can trust — a chunk whose CRC checks, a metadata record that parses, the `DataEnd`
+//! record — and go on from there, the bytes in between listed as skipped; with none found,
+//! reading stops there. What the visitor sees is every record of every good chunk, in file
+//! order. Index records are skipped; reading ends at the `DataEnd` record (the summary
+//! section after it repeats what was read).
 
 use std::fmt;
-use std::io::{BufReader, Read};
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{op, Header, Record};
@@ -137,20 +141,30 @@ pub struct ScanEnd {
     pub chunks: u64,
     /// Why reading stopped.
     pub reason: StopReason,
-    /// Chunks skipped because their contents were damaged (framing intact), in file order.
+    /// What was skipped, in file order: chunks whose contents were damaged (framing intact)
+    /// and stretches of broken framing up to the next intact record.
     pub skipped: Vec<SkippedChunk>,
 }
 
-/// A damaged chunk that was skipped.
+/// A damaged part of the file that was skipped.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SkippedChunk {
-    /// Offset of the chunk record in the file [bytes].
+    /// Offset of the chunk record, or of the first byte of the broken framing [bytes].
     pub offset: u64,
-    /// Length of the record [bytes].
+    /// Bytes skipped.
     pub bytes: u64,
-    /// What was wrong with it.
+    /// `false`: one chunk whose contents are damaged; `true`: the record framing broke at
+    /// `offset` and reading resumed at the next intact record, `offset + bytes`.
+    pub framing: bool,
+    /// What was wrong.
     pub detail: String,
 }
+
+/// Bytes searched per read while looking for the next intact record.
+const RESYNC_WINDOW: usize = 1 << 20;
+
+/// Largest metadata record a forward search accepts [bytes].
+const MAX_METADATA_BYTES: u64 = 1 << 20;
 
 /// A linear reader positioned after the magic and header record.
 pub struct Scanner<R: Read> {
@@ -206,7 +220,7 @@ enum Raw {
     Stop(StopReason),
 }
 
-impl<R: Read> Scanner<R> {
+impl<R: Read + Seek> Scanner<R> {
     /// Reads the magic and header record from `input`, a file of `file_bytes` bytes named
     /// `path` (for messages).
     pub fn new(mut input: R, file_bytes: u64, path: &Path) -> Result<Self, BagError> {
@@ -346,6 +360,12 @@ impl<R: Read> Scanner<R> {
             }
             let (opcode, body) = match self.read_raw()? {
                 Raw::Record(o, b) => (o, b),
+                Raw::Stop(r @ (StopReason::Truncated { .. } | StopReason::Corrupt { .. })) => {
+                    match self.resync(offset, &r, &mut skipped)? {
+                        true => continue,
+                        false => break r,
+                    }
+                }
                 Raw::Stop(r) => break r,
             };
             let corrupt = |detail: String| StopReason::Corrupt {
@@ -367,6 +387,7 @@ impl<R: Read> Scanner<R> {
                     Err(detail) => skipped.push(SkippedChunk {
                         offset,
                         bytes: self.pos - offset,
+                        framing: false,
                         detail,
                     }),
                 },
@@ -374,8 +395,11 @@ impl<R: Read> Scanner<R> {
                     match mcap::parse_record(opcode, &body) {
                         Ok(r) => visit(r.into_owned())?,
                         Err(e) => {
-                            self.pos = offset;
-                            break corrupt(e.to_string());
+                            let r = corrupt(e.to_string());
+                            match self.resync(offset, &r, &mut skipped)? {
+                                true => continue,
+                                false => break r,
+                            }
                         }
                     }
                 }
@@ -387,14 +411,20 @@ impl<R: Read> Scanner<R> {
                 | op::SUMMARY_OFFSET => {
                     // Not needed, but parsed: a damaged record often fails here.
                     if let Err(e) = mcap::parse_record(opcode, &body) {
-                        self.pos = offset;
-                        break corrupt(e.to_string());
+                        let r = corrupt(e.to_string());
+                        match self.resync(offset, &r, &mut skipped)? {
+                            true => continue,
+                            false => break r,
+                        }
                     }
                 }
                 0x80..=0xff => {} // private records
                 _ => {
-                    self.pos = offset;
-                    break corrupt("not a record opcode of the MCAP data section".into());
+                    let r = corrupt("not a record opcode of the MCAP data section".into());
+                    match self.resync(offset, &r, &mut skipped)? {
+                        true => continue,
+                        false => break r,
+                    }
                 }
             }
         };
@@ -404,6 +434,98 @@ impl<R: Read> Scanner<R> {
             chunks,
             reason,
             skipped,
+        })
+    }
+}
+
+impl<R: Read + Seek> Scanner<R> {
+    /// After the framing broke at `offset` (`why`): searches forward for the next intact
+    /// record ([`Scanner::intact_at`]); if there is one, notes the bytes in between in
+    /// `skipped`, positions the reader there and returns `true`; else leaves the position at
+    /// `offset` and returns `false`.
+    fn resync(
+        &mut self,
+        offset: u64,
+        why: &StopReason,
+        skipped: &mut Vec<SkippedChunk>,
+    ) -> Result<bool, BagError> {
+        let found = self.find_intact(offset + 1)?;
+        let at = found.unwrap_or(offset);
+        self.seek(at)?;
+        if let Some(next) = found {
+            skipped.push(SkippedChunk {
+                offset,
+                bytes: next - offset,
+                framing: true,
+                detail: format!("{why}; reading resumed at the next intact record, byte {next}"),
+            });
+        }
+        Ok(found.is_some())
+    }
+
+    fn seek(&mut self, to: u64) -> Result<(), BagError> {
+        self.input
+            .seek(SeekFrom::Start(to))
+            .map_err(|e| BagError::io(&self.path, format!("seek to byte {to}"), e))?;
+        self.pos = to;
+        Ok(())
+    }
+
+    /// The offset of the first intact record at or after `from`, reading the file a window
+    /// at a time (memory bounded by the window and the largest candidate record).
+    fn find_intact(&mut self, from: u64) -> Result<Option<u64>, BagError> {
+        let mut buf = vec![0u8; RESYNC_WINDOW + 8];
+        let mut start = from;
+        while start.saturating_add(9) <= self.file_bytes {
+            self.seek(start)?;
+            let n = read_full(&mut self.input, &mut buf)
+                .map_err(|e| BagError::io(&self.path, format!("read at byte {start}"), e))?;
+            // Candidates whose 9-byte opcode and length lie inside what was read; the 8
+            // bytes of overlap carry the last ones into the next window.
+            for i in 0..n.saturating_sub(8) {
+                let opcode = buf[i];
+                if !matches!(opcode, op::CHUNK | op::METADATA | op::DATA_END) {
+                    continue;
+                }
+                let len = u64::from_le_bytes(buf[i + 1..i + 9].try_into().expect("8 bytes"));
+                let at = start + i as u64;
+                if self.intact_at(at, opcode, len)? {
+                    return Ok(Some(at));
+                }
+            }
+            if n < buf.len() {
+                break;
+            }
+            start += RESYNC_WINDOW as u64;
+        }
+        Ok(None)
+    }
+
+    /// Whether the record at `at` with `opcode` and body length `len` is one a forward search
+    /// can trust: a chunk that decodes with a good CRC, a metadata record that parses with a
+    /// name, or the 4-byte `DataEnd` record — each wholly inside the file.
+    fn intact_at(&mut self, at: u64, opcode: u8, len: u64) -> Result<bool, BagError> {
+        let limit = match opcode {
+            op::CHUNK => MAX_CHUNK_BYTES + 4096,
+            op::METADATA => MAX_METADATA_BYTES,
+            _ => 4,
+        };
+        if len > limit || at + 9 + len > self.file_bytes || (opcode == op::DATA_END && len != 4) {
+            return Ok(false);
+        }
+        self.seek(at + 9)?;
+        let mut body = vec![0u8; len as usize];
+        let got = read_full(&mut self.input, &mut body)
+            .map_err(|e| BagError::io(&self.path, format!("read at byte {}", at + 9), e))?;
+        if got < body.len() {
+            return Ok(false);
+        }
+        Ok(match opcode {
+            op::CHUNK => decode_chunk(&body).is_ok(),
+            op::METADATA => {
+                matches!(mcap::parse_record(op::METADATA, &body), Ok(Record::Metadata(m)) if !m.name.is_empty())
+            }
+            _ => mcap::parse_record(op::DATA_END, &body).is_ok(),
         })
     }
 }
