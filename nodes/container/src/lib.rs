@@ -14,6 +14,11 @@
 //!   simulator's `/clock`, and a run is deterministic (the same node set over DDS in lockstep
 //!   gives the same messages).
 //!
+//! The kinds are [`KINDS`]. The executor is one thread, so a node's handler holds up the
+//! others of its container while it runs: a `planner` solving a plan (seconds) stalls the
+//! loop nodes beside it on DDS; put it with nodes that can wait (the recorder, the tf
+//! publisher) or in its own process. In lockstep the simulated clock stands still meanwhile.
+//!
 //! This library parses the node chunks ([`parse_nodes`]); the binary runs them.
 
 use anyhow::{bail, Context as _};
@@ -21,7 +26,17 @@ use clap::Parser;
 use pendulum_runtime::Launch;
 
 /// The node kinds the container can run, as named on its command line.
-pub const KINDS: &[&str] = &["sim", "estimator", "controller", "tf", "recorder"];
+pub const KINDS: &[&str] = &[
+    "sim",
+    "estimator",
+    "controller",
+    "tf",
+    "recorder",
+    "planner",
+    "deadbeat",
+    "exciter",
+    "friction-monitor",
+];
 
 #[derive(Parser)]
 #[command(no_binary_name = true)]
@@ -58,6 +73,34 @@ struct TfCli {
     a: pendulum_tf::cli::TfArgs,
 }
 
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct PlannerCli {
+    #[command(flatten)]
+    a: pendulum_planner::cli::PlannerArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct DeadbeatCli {
+    #[command(flatten)]
+    a: pendulum_deadbeat::cli::DeadbeatArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct ExciterCli {
+    #[command(flatten)]
+    a: pendulum_identify::cli::ExciterArgs,
+}
+
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct FrictionMonitorCli {
+    #[command(flatten)]
+    a: pendulum_identify::cli::FrictionMonitorArgs,
+}
+
 /// One node from its kind and arguments (what its own binary takes, without the real-time
 /// and ROS options, which the container sets for all).
 pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
@@ -74,6 +117,20 @@ pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
         "recorder" => {
             pendulum_recorder::cli::launch(&RecorderCli::try_parse_from(args).with_context(ctx)?.a)
         }
+        "planner" => {
+            pendulum_planner::cli::launch(&PlannerCli::try_parse_from(args).with_context(ctx)?.a)
+        }
+        "deadbeat" => {
+            pendulum_deadbeat::cli::launch(&DeadbeatCli::try_parse_from(args).with_context(ctx)?.a)
+        }
+        "exciter" => pendulum_identify::cli::launch_exciter(
+            &ExciterCli::try_parse_from(args).with_context(ctx)?.a,
+        ),
+        "friction-monitor" => pendulum_identify::cli::launch_friction_monitor(
+            &FrictionMonitorCli::try_parse_from(args)
+                .with_context(ctx)?
+                .a,
+        ),
         other => bail!("unknown node kind {other:?} (known: {})", KINDS.join(", ")),
     }
 }
@@ -131,5 +188,44 @@ mod tests {
         assert!(e.contains("unknown node kind"), "{e}");
         let e = format!("{:#}", launch("sim", &s(&["--rate", "x"])).unwrap_err());
         assert!(e.contains("--rate"), "{e}");
+    }
+
+    /// Every kind launches from the command line its own binary takes, and its node has the
+    /// ROS name that binary's node has.
+    #[test]
+    fn every_kind_launches_its_node() {
+        let rigs = concat!(env!("CARGO_MANIFEST_DIR"), "/../model/rigs");
+        let triple = format!("{rigs}/triple-table2.yaml");
+        let rotary = format!("{rigs}/rotary-qube2.yaml");
+        let out = std::env::temp_dir().join(format!("container-kinds-{}.mcap", std::process::id()));
+        let cases: Vec<(&str, Vec<String>, &str)> = vec![
+            ("sim", s(&["--rig", &triple]), "sim"),
+            ("estimator", s(&["--rig", &triple]), "estimator"),
+            ("controller", s(&["--rig", &triple]), "controller"),
+            ("tf", s(&["--rig", &triple]), "tf_publisher"),
+            ("recorder", s(&["--out", out.to_str().unwrap()]), "recorder"),
+            ("planner", s(&["--rig", &triple, "--no-cache"]), "planner"),
+            ("deadbeat", s(&["--rig", &rotary]), "deadbeat"),
+            ("exciter", s(&["--rig", &triple]), "exciter"),
+            (
+                "friction-monitor",
+                s(&["--rig", &triple]),
+                "friction_monitor",
+            ),
+        ];
+        assert_eq!(
+            cases.iter().map(|c| c.0).collect::<Vec<_>>(),
+            KINDS.to_vec(),
+            "every kind is tried"
+        );
+        for (kind, args, name) in cases {
+            let l = launch(kind, &args).unwrap_or_else(|e| panic!("{kind}: {e:#}"));
+            assert!(
+                l.node.name().ends_with(name),
+                "{kind}: node {}",
+                l.node.name()
+            );
+        }
+        let _ = std::fs::remove_file(out);
     }
 }
