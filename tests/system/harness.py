@@ -12,6 +12,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from mcap.reader import make_reader
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "release"
 RIG = ROOT / "nodes" / "model" / "rigs" / "triple-table2.yaml"
@@ -44,6 +46,17 @@ def run_script(args, env, timeout):
 
 def in_netns() -> bool:
     return os.environ.get("PENDULUM_IN_NETNS") == "1"
+
+
+def payloads(bag, topics):
+    """The CDR payloads of each of `topics` in recording `bag`, per topic in file order (the
+    order the recorder wrote them): what the byte-identical replay checks compare."""
+    out = {t: [] for t in topics}
+    with open(bag, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            if channel.topic in out:
+                out[channel.topic].append(message.data)
+    return out
 
 
 def new_domain() -> int:

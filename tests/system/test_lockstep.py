@@ -2,8 +2,7 @@
 byte-identical recorded states and commands, and the run goes faster than real time."""
 import subprocess
 
-from mcap.reader import make_reader
-
+import harness
 from test_balance import run_balance
 
 STATE_TOPICS = (
@@ -15,21 +14,12 @@ STATE_TOPICS = (
 )
 
 
-def payloads(bag):
-    out = {t: [] for t in STATE_TOPICS}
-    with open(bag, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages():
-            if channel.topic in out:
-                out[channel.topic].append(message.data)
-    return out
-
-
 def test_lockstep_runs_are_byte_identical(tmp_path):
     runs = []
     for i in range(2):
         r, bag = run_balance(tmp_path, f"lockstep{i}", LOCKSTEP=1, DURATION=8, NOISE=1)
         assert r.returncode == 0, r.stdout + r.stderr
-        runs.append(payloads(bag))
+        runs.append(harness.payloads(bag, STATE_TOPICS))
     a, b = runs
     for t in STATE_TOPICS:
         assert len(a[t]) >= 8000, (t, len(a[t]))

@@ -4,8 +4,6 @@ process, the simulator ticking on each answer) and in one process on
 message streams. The nodes are the same libraries either way; only the executor differs."""
 import subprocess
 
-from mcap.reader import make_reader
-
 import harness
 from test_balance import run_balance
 
@@ -17,15 +15,6 @@ TOPICS = (
     "/cart_pendulum/controller/status",
     "/clock",
 )
-
-
-def payloads(bag):
-    out = {t: [] for t in TOPICS}
-    with open(bag, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            if channel.topic in out:
-                out[channel.topic].append(message.data)
-    return out
 
 
 def test_lockstep_over_dds_and_in_one_process_record_the_same_bytes(tmp_path):
@@ -46,7 +35,7 @@ def test_lockstep_over_dds_and_in_one_process_record_the_same_bytes(tmp_path):
          "--noise", "1", "--lockstep"],
         capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stdout + p.stderr
-    a, b = payloads(dds_bag), payloads(one_bag)
+    a, b = harness.payloads(dds_bag, TOPICS), harness.payloads(one_bag, TOPICS)
     for t in TOPICS:
         assert len(a[t]) >= 8000, (t, len(a[t]))
         assert len(a[t]) == len(b[t]), (t, len(a[t]), len(b[t]))

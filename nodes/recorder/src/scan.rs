@@ -358,73 +358,67 @@ impl<R: Read + Seek> Scanner<R> {
             if offset >= self.file_bytes {
                 break StopReason::EndOfFile;
             }
-            let (opcode, body) = match self.read_raw()? {
-                Raw::Record(o, b) => (o, b),
+            // A record that breaks the framing: where, and why.
+            let broken = match self.read_raw()? {
                 Raw::Stop(r @ (StopReason::Truncated { .. } | StopReason::Corrupt { .. })) => {
-                    match self.resync(offset, &r, &mut skipped)? {
-                        true => continue,
-                        false => break r,
-                    }
+                    Some(r)
                 }
                 Raw::Stop(r) => break r,
-            };
-            let corrupt = |detail: String| StopReason::Corrupt {
-                offset,
-                opcode,
-                detail,
-            };
-            match opcode {
-                op::DATA_END | op::FOOTER => break StopReason::Complete,
-                op::CHUNK => match decode_chunk(&body) {
-                    Ok(records) => {
-                        chunks += 1;
-                        for r in records {
-                            visit(r)?;
+                Raw::Record(opcode, body) => {
+                    let corrupt = |detail: String| {
+                        Some(StopReason::Corrupt {
+                            offset,
+                            opcode,
+                            detail,
+                        })
+                    };
+                    match opcode {
+                        op::DATA_END | op::FOOTER => break StopReason::Complete,
+                        op::CHUNK => {
+                            match decode_chunk(&body) {
+                                Ok(records) => {
+                                    chunks += 1;
+                                    for r in records {
+                                        visit(r)?;
+                                    }
+                                }
+                                // The record's length was plausible and it was read whole:
+                                // the next record starts after it.
+                                Err(detail) => skipped.push(SkippedChunk {
+                                    offset,
+                                    bytes: self.pos - offset,
+                                    framing: false,
+                                    detail,
+                                }),
+                            }
+                            None
                         }
-                    }
-                    // The record's length was plausible and it was read whole: the next
-                    // record starts after it.
-                    Err(detail) => skipped.push(SkippedChunk {
-                        offset,
-                        bytes: self.pos - offset,
-                        framing: false,
-                        detail,
-                    }),
-                },
-                op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::ATTACHMENT => {
-                    match mcap::parse_record(opcode, &body) {
-                        Ok(r) => visit(r.into_owned())?,
-                        Err(e) => {
-                            let r = corrupt(e.to_string());
-                            match self.resync(offset, &r, &mut skipped)? {
-                                true => continue,
-                                false => break r,
+                        op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::ATTACHMENT => {
+                            match mcap::parse_record(opcode, &body) {
+                                Ok(r) => {
+                                    visit(r.into_owned())?;
+                                    None
+                                }
+                                Err(e) => corrupt(e.to_string()),
                             }
                         }
+                        // Not needed, but parsed: a damaged record often fails here.
+                        op::MESSAGE_INDEX
+                        | op::CHUNK_INDEX
+                        | op::ATTACHMENT_INDEX
+                        | op::STATISTICS
+                        | op::METADATA_INDEX
+                        | op::SUMMARY_OFFSET => mcap::parse_record(opcode, &body)
+                            .err()
+                            .and_then(|e| corrupt(e.to_string())),
+                        0x80..=0xff => None, // private records
+                        _ => corrupt("not a record opcode of the MCAP data section".into()),
                     }
                 }
-                op::MESSAGE_INDEX
-                | op::CHUNK_INDEX
-                | op::ATTACHMENT_INDEX
-                | op::STATISTICS
-                | op::METADATA_INDEX
-                | op::SUMMARY_OFFSET => {
-                    // Not needed, but parsed: a damaged record often fails here.
-                    if let Err(e) = mcap::parse_record(opcode, &body) {
-                        let r = corrupt(e.to_string());
-                        match self.resync(offset, &r, &mut skipped)? {
-                            true => continue,
-                            false => break r,
-                        }
-                    }
-                }
-                0x80..=0xff => {} // private records
-                _ => {
-                    let r = corrupt("not a record opcode of the MCAP data section".into());
-                    match self.resync(offset, &r, &mut skipped)? {
-                        true => continue,
-                        false => break r,
-                    }
+            };
+            if let Some(r) = broken {
+                if !self.resync(offset, &r, &mut skipped)? {
+                    break r;
                 }
             }
         };
