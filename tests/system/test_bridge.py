@@ -21,18 +21,13 @@ CONFIG = harness.ROOT / "nodes" / "bridge" / "config" / "bldc-drive.yaml"
 TRIPPED, ARMED = 1, 8
 FLAG_ARM, FLAG_CLEAR = 1, 2
 DUTY_ADC = 6  # the virtual unit's applied-duty monitor (2048 = zero)
-# The watchdog of the fault test [ticks]. The issue asks for 3; on the project's 2-core VMs
-# (guest kernel "Dynamic Preempt: none", 1-1.2 % of the vCPU time stolen by the host) the
-# bridge's SCHED_FIFO answer path is now and then off the CPU for 3-10 ms while the unit ticks
-# on time, and a spurious trip before the kill fails the test: measured 3 ticks: 18 of 19
-# runs of this test alone passed with the lead's jobs running, 1 of 2 in `-k bridge` runs;
-# 5 ticks: 14 of 15 alone, 2 of 2 in `-k bridge` runs (the bridge logged e.g. "4342 us without
-# a command sent" right before a spurious trip), and a spurious trip in a full `.ci/run` on a
-# clean clone (2026-12-15: "11965 us without a command sent to the unit"). The test therefore
-# runs at the shipped 20 ticks (20 ms at 1 kHz, config/bldc-drive.yaml); the tight checks with
-# PENDULUM_WATCHDOG_TICKS=3 or 5. The set-point hold is the shipped 100 ms: with 10 ms a DDS stall
-# of the controller's commands (10-20 ms seen under load) made the bridge go silent on purpose
-# and trip the watchdog before the kill.
+# The watchdog of the fault test [ticks]: the shipped 20 (20 ms at 1 kHz,
+# config/bldc-drive.yaml). 3 or 5 ticks (PENDULUM_WATCHDOG_TICKS) are the tight checks; on a
+# loaded 2-core machine they trip spuriously before the kill, because the bridge's answer path
+# is now and then off the CPU for several milliseconds (docs/reliability.md, "The watchdog
+# under load"). The set-point hold is the shipped 100 ms (PENDULUM_SETPOINT_TIMEOUT_MS): a
+# shorter hold lets a DDS stall of the controller's commands silence the bridge on purpose and
+# trip the watchdog before the kill.
 WATCHDOG_TICKS = int(os.environ.get("PENDULUM_WATCHDOG_TICKS", "20"))
 SETPOINT_TIMEOUT_MS = float(os.environ.get("PENDULUM_SETPOINT_TIMEOUT_MS", "100"))
 

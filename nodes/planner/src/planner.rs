@@ -119,12 +119,9 @@ pub const SWINGUP_MAX_JOINT_RATE: f64 = 20.0;
 fn default_mesh_tolerance() -> f64 {
     1e-4
 }
-/// Off by default. Measured (planner version 5, triple swing-up, R = 0.1, |θ̇| ≤ 20 rad/s,
-/// tolerance 1e-4): from 100 intervals and |y| ≤ 0.4 m the rounds go 100 → 127 → 136 → 144
-/// → 146 (local error 9.9e-5, 19.6 s), and each finer mesh finds a faster swing-up (T 3.72
-/// → 3.17 s) that `pendulum sweep` balances in 183 of 200 runs against 193 for the
-/// unrefined plan; from 60 intervals and |y| ≤ 0.5 m, 60 → 104 → 120 → 138 → 142 (5.2e-5,
-/// T 3.89 → 2.98 s, 8.3 s).
+/// Off by default: each finer mesh finds a faster swing-up, which the 2-DOF controller
+/// balances less often than the plan on the default mesh (docs/planning.md, "Mesh
+/// refinement").
 fn default_max_refinements() -> usize {
     0
 }

@@ -72,13 +72,10 @@ impl LqWeights {
         Ok(w)
     }
 
-    /// 200 on y and the angles, 1 on the rates, 10 on ∫y; R = 0.1. docs/planning.md: with R = 1 a
-    /// +5 % error on m3 diverged after a fast swing-up, with R = 0.1 it passed. Measured
-    /// (`pendulum sweep` with its defaults: 200 runs at ±5 % parameter error, ±1° start,
-    /// 1 count noise; on the swing-up plan of swingup-sim: R = 0.1, 100 intervals,
-    /// |y| ≤ 0.4 m, |θ̇| ≤ 20 rad/s, T = 3.7171 s; planner version 5): Q = 100 on y and the
-    /// angles → 95.0 % success, 200 → 96.5 %, 300 → 97.0 %, 1000 → 84.5 %; rate weights
-    /// 10 (Q = 200) → 57.0 %. 200 stays the default: 300 is one run more of 200.
+    /// The shipped weights for an N-link rig: 200 on y and the angles, 1 on the rates, 10 on
+    /// ∫y; R = 0.1 — the best success rate of a `pendulum sweep` at ±5 % parameter error
+    /// among the weights tried (docs/planning.md lists them with the sweep that measured
+    /// them).
     pub fn default_for(n_links: usize) -> Self {
         let mut q = vec![200.0; n_links + 1];
         q.extend(vec![1.0; n_links + 1]);
