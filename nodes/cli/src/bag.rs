@@ -1,16 +1,14 @@
 //! `pendulum bag …`: recover, inspect, summarise and plot recordings (MCAP files written by
-//! `pendulum-recorder`).
+//! `pendulum-recorder`). The summary and the figure are computed by `pendulum_bag`; this
+//! module parses the arguments, prints and writes the files.
 
 use std::path::Path;
 
 use anyhow::Context as _;
-use pendulum_recorder::{read_bag, Bag, GapTracker};
+use pendulum_bag::{read_bag, sequence_gaps, summary, Bag};
 use pendulum_runtime::cli as parse;
 
 use crate::CliError;
-
-pub mod plot;
-pub mod summary;
 
 /// Recover, inspect, summarise and plot recordings (MCAP files written by
 /// pendulum-recorder).
@@ -127,18 +125,6 @@ fn load(path: &str) -> anyhow::Result<Bag> {
     Ok(bag)
 }
 
-/// Per-topic sequence gaps from the MCAP `sequence` field (one writer per channel assumed).
-pub fn sequence_gaps(bag: &Bag) -> GapTracker {
-    let mut g = GapTracker::new();
-    for c in &bag.channels {
-        g.register(&c.topic);
-        for m in &c.messages {
-            g.observe(&c.topic, c.id as u128, m.sequence as u64);
-        }
-    }
-    g
-}
-
 fn info(file: &str) -> Result<(), CliError> {
     let bag = load(file)?;
     println!(
@@ -250,7 +236,7 @@ fn summary_cmd(a: &SummaryArgs) -> Result<(), CliError> {
 
 fn plot_cmd(file: &str, out_path: &str, ns: Option<&str>) -> Result<(), CliError> {
     let bag = load(file)?;
-    let fig = plot::figure(&bag, ns)?;
+    let fig = pendulum_bag::figure(&bag, ns)?;
     let out = Path::new(out_path);
     if out
         .extension()

@@ -6,7 +6,7 @@
 //! |---|---|
 //! | `pendulum bag recover IN OUT` | rewrite the readable part of a cut-off MCAP into a finished one |
 //! | `pendulum bag info FILE` | topics, types, counts, time span, sequence gaps, metadata |
-//! | `pendulum bag summary FILE [--settle S] [--ns NS] [--json OUT]` | run summary (see [`bag::summary`]) |
+//! | `pendulum bag summary FILE [--settle S] [--ns NS] [--json OUT]` | run summary (see [`pendulum_bag::summary`]) |
 //! | `pendulum bag plot FILE OUT.png [--ns NS]` | cart position, link angles and control of a run |
 //! | `pendulum linearize --rig FILE [--equilibrium E] [--lqr]` | A, B at an equilibrium (and the LQR gain) as JSON |
 //! | `pendulum plan`, `transitions` | trajectory planning (see [`plan`], [`transitions`]) |
@@ -60,6 +60,12 @@ impl CliError {
 impl From<anyhow::Error> for CliError {
     fn from(e: anyhow::Error) -> Self {
         CliError::Failed(e)
+    }
+}
+
+impl From<pendulum_bag::BagError> for CliError {
+    fn from(e: pendulum_bag::BagError) -> Self {
+        CliError::Failed(e.into())
     }
 }
 

@@ -20,9 +20,11 @@
 //! * [`observer`]: the controller's model-based state observer (rates from
 //!   the measured angles and the applied voltage).
 //! * [`config`]: the YAML configuration of the `pendulum-deadbeat` node.
-//! * [`report`]: figures of merit of a recorded scenario (`pendulum-deadbeat-report`).
 //! * [`node`]: the `pendulum-deadbeat` node ([`node::DeadbeatNode`]); with feature `cli`,
 //!   [`cli`](mod@cli), its arguments.
+//! * with feature `report`, `report_cli`: the arguments of `pendulum-deadbeat-report`, which
+//!   prints and writes the figures of merit and the plot of a recorded scenario that
+//!   `pendulum_bag::rotary` computes.
 //!
 //! ## Node `pendulum-deadbeat`
 //!
@@ -73,7 +75,6 @@ pub mod design;
 pub mod expm;
 pub mod node;
 pub mod observer;
-pub mod report;
 #[cfg(feature = "report")]
 pub mod report_cli;
 

@@ -1,17 +1,16 @@
 //! The `pendulum-deadbeat-report` command line: figures of merit and a plot of a recorded rotary-pendulum
-//! scenario (see `pendulum_deadbeat::report`), optionally against a second run (e.g. deadbeat
-//! versus LQR). Reads `/<ns>/sim/true_state` and `/<ns>/deadbeat/signals` from the MCAP file.
+//! scenario, optionally against a second run (e.g. deadbeat versus LQR). Reads
+//! `/<ns>/sim/true_state` and `/<ns>/deadbeat/signals` from the MCAP file; the series, the
+//! figures of merit and the plot are `pendulum_bag::rotary`'s and `pendulum_bag::plot`'s, this
+//! module parses the arguments, prints and writes the files.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use crate::report::{metrics, Events, Metrics, RunSeries};
 use anyhow::Context as _;
 use clap::Parser;
-use pendulum_model::wrap_pi;
-use pendulum_msgs::JointState;
-use pendulum_plot::{Figure, Panel, Series, Style};
+use pendulum_bag::rotary::{metrics, Events, Metrics, RunSeries};
 use pendulum_runtime::cli as parse;
-use pendulum_runtime::topics::{self, RigTopics};
+use pendulum_runtime::topics;
 
 /// Figures of merit and a plot of a recorded rotary-pendulum scenario (swing-up, catch, arm
 /// set-point step, disturbance impulse), optionally against a second run (e.g. deadbeat versus
@@ -67,50 +66,6 @@ fn parse_step(s: &str) -> Result<(f64, f64), String> {
     Ok((t, r))
 }
 
-fn load(path: &Path, topics: &RigTopics) -> anyhow::Result<RunSeries> {
-    let bag = pendulum_recorder::read_bag(path)?;
-    let truth = bag.messages::<JointState>(&topics.true_state())?;
-    let signals = bag.messages::<JointState>(&topics.deadbeat_signals())?;
-    let t0 = truth
-        .first()
-        .map(|(_, j)| j.header.stamp.as_secs_f64())
-        .context("no true state recorded")?;
-    let mut r = RunSeries::default();
-    for (_, j) in &truth {
-        if j.position.len() == 2 {
-            r.t.push(j.header.stamp.as_secs_f64() - t0);
-            r.arm.push(j.position[0]);
-            r.alpha.push(wrap_pi(j.position[1]));
-        }
-    }
-    for (_, j) in &signals {
-        if j.position.len() >= 6 {
-            r.ts.push(j.header.stamp.as_secs_f64() - t0);
-            r.voltage.push(j.position[0]);
-            r.setpoint.push(j.position[3]);
-            r.mode.push(j.position[5]);
-        }
-    }
-    // Messages are in receive order; the analysis wants time order.
-    let mut idx: Vec<usize> = (0..r.t.len()).collect();
-    idx.sort_by(|&a, &b| r.t[a].total_cmp(&r.t[b]));
-    r.t = idx.iter().map(|&i| r.t[i]).collect();
-    r.arm = idx.iter().map(|&i| r.arm[i]).collect();
-    r.alpha = idx.iter().map(|&i| r.alpha[i]).collect();
-    let mut idx: Vec<usize> = (0..r.ts.len()).collect();
-    idx.sort_by(|&a, &b| r.ts[a].total_cmp(&r.ts[b]));
-    r.ts = idx.iter().map(|&i| r.ts[i]).collect();
-    r.voltage = idx.iter().map(|&i| r.voltage[i]).collect();
-    r.setpoint = idx.iter().map(|&i| r.setpoint[i]).collect();
-    r.mode = idx.iter().map(|&i| r.mode[i]).collect();
-    anyhow::ensure!(
-        !r.t.is_empty() && !r.ts.is_empty(),
-        "{}: empty recording",
-        path.display()
-    );
-    Ok(r)
-}
-
 fn print(label: &str, m: &Metrics) {
     let f = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.4}"));
     println!(
@@ -146,15 +101,14 @@ pub fn run(a: ReportArgs) -> anyhow::Result<bool> {
         png,
         check,
     } = a;
-    let topics = RigTopics::new(&ns);
     let ev = Events {
         step,
         impulse,
         settle_promise_s: promise,
     };
-    let mut runs = vec![(label.clone(), load(&bag, &topics)?)];
+    let mut runs = vec![(label.clone(), RunSeries::read(&bag, &ns)?)];
     if let Some(c) = &compare {
-        runs.push((compare_label.clone(), load(c, &topics)?));
+        runs.push((compare_label.clone(), RunSeries::read(c, &ns)?));
     }
     let all: Vec<(String, Metrics)> = runs
         .iter()
@@ -176,40 +130,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<bool> {
             .with_context(|| path.display().to_string())?;
     }
     if let Some(path) = png {
-        let mut pa = Panel::new("pendulum alpha (from upright)", "deg");
-        let mut pt = Panel::new("arm theta", "rad");
-        let mut pv = Panel::new("motor voltage", "V");
-        let mut pm = Panel::new("mode (0 swing-up, 1 deadbeat, 2 hold, 3 LQ)", "");
-        for (i, (l, r)) in runs.iter().enumerate() {
-            let st = Style::palette(i);
-            pa = pa.with_series(Series::new(
-                l.clone(),
-                r.t.clone(),
-                r.alpha.iter().map(|a| a.to_degrees()).collect(),
-                st,
-            ));
-            pt = pt.with_series(Series::new(l.clone(), r.t.clone(), r.arm.clone(), st));
-            if i == 0 {
-                pt = pt.with_series(Series::new(
-                    "set-point",
-                    r.ts.clone(),
-                    r.setpoint.clone(),
-                    Style::palette(5).into_dashed(),
-                ));
-            }
-            pv = pv.with_series(Series::new(l.clone(), r.ts.clone(), r.voltage.clone(), st));
-            pm = pm.with_series(Series::new(l.clone(), r.ts.clone(), r.mode.clone(), st));
-        }
-        let title = match &compare {
-            None => format!("rotary pendulum: {label}"),
-            Some(_) => format!("rotary pendulum: {label} vs {compare_label}"),
-        };
-        Figure::new(title, 1200, 1000)
-            .with_panel(pa)
-            .with_panel(pt)
-            .with_panel(pv)
-            .with_panel(pm)
-            .with_x_label("time [s]")
+        pendulum_bag::rotary_figure(&runs)
             .save_png(&path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }

@@ -1,153 +1,43 @@
-//! The run summary of a recording, and the run data it (and the plot) is computed from.
+//! The run summary of a recording (`pendulum bag summary`, also written as JSON) and the
+//! balance check on it.
 //!
-//! Time base: header stamps [ns], relative to the stamp of the first `rcp/sample` (or of the
-//! first state message when there are no samples). State: `/<ns>/sim/true_state` if
-//! recorded, else `/<ns>/joint_states`; joints `cart` [m, m/s] and `theta1..` [rad, rad/s].
+//! Time base: seconds from the run's time origin ([`Run::t0_ns`]: the first `rcp/sample`, or
+//! the first state message without samples). State: the true state if recorded, else the
+//! estimate ([`Run::state`]); joints `cart` \[m, m/s\] and `theta1..` \[rad, rad/s\], angles in the
+//! summary in degrees, wrapped into (−180°, 180°].
 
 use std::collections::BTreeMap;
 
-use anyhow::Context as _;
-use pendulum_msgs::{DiagnosticArray, JointState, RcpCommand, RcpSample};
-use pendulum_recorder::{Bag, RECORDING_METADATA, RUN_METADATA};
-use pendulum_runtime::topics::{self, RigTopics};
+use pendulum_msgs::JointState;
 use serde::Serialize;
 
-/// The decoded topics of one rig in a recording.
-pub struct Run {
-    /// Rig namespace (without slashes).
-    pub ns: String,
-    /// Time origin: first sample's stamp [ns].
-    pub t0_ns: Option<i64>,
-    /// `/<ns>/rcp/sample`.
-    pub samples: Vec<RcpSample>,
-    /// `/<ns>/rcp/command`.
-    pub commands: Vec<RcpCommand>,
-    /// `/<ns>/sim/true_state`, if recorded.
-    pub true_state: Option<Vec<JointState>>,
-    /// `/<ns>/joint_states`, if recorded.
-    pub estimate: Option<Vec<JointState>>,
-    /// `/diagnostics`.
-    pub diagnostics: Vec<DiagnosticArray>,
-}
-
-/// The rig namespace: `ns` if given, else the one namespace with an `rcp/sample`,
-/// `joint_states` or `sim/true_state` topic, else `cart_pendulum`.
-pub fn namespace(bag: &Bag, ns: Option<&str>) -> anyhow::Result<String> {
-    if let Some(ns) = ns {
-        return Ok(ns.trim_matches('/').to_string());
-    }
-    let mut found: Vec<String> = bag
-        .topics()
-        .iter()
-        .filter_map(|t| {
-            ["/rcp/sample", "/sim/true_state", "/joint_states"]
-                .iter()
-                .find_map(|suffix| t.strip_suffix(suffix))
-                .map(|p| p.trim_matches('/').to_string())
-        })
-        .collect();
-    found.sort();
-    found.dedup();
-    match found.len() {
-        0 => Ok(topics::CART_PENDULUM.to_string()),
-        1 => Ok(found.remove(0)),
-        _ => anyhow::bail!(
-            "{}: several rig namespaces ({}); choose one with --ns",
-            bag.path.display(),
-            found.join(", ")
-        ),
-    }
-}
-
-fn optional<T: pendulum_msgs::RosMessage>(
-    bag: &Bag,
-    topic: &str,
-) -> anyhow::Result<Option<Vec<T>>> {
-    if !bag.has_topic(topic) {
-        return Ok(None);
-    }
-    Ok(Some(
-        bag.messages::<T>(topic)?
-            .into_iter()
-            .map(|(_, m)| m)
-            .collect(),
-    ))
-}
-
-impl Run {
-    /// Decodes the rig's topics of `bag` (namespace as [`namespace`]).
-    pub fn load(bag: &Bag, ns: Option<&str>) -> anyhow::Result<Run> {
-        let ns = namespace(bag, ns)?;
-        let t = RigTopics::new(&ns);
-        let samples: Vec<RcpSample> = optional(bag, &t.sample())?.unwrap_or_default();
-        let true_state = optional::<JointState>(bag, &t.true_state())?;
-        let estimate = optional::<JointState>(bag, &t.joint_states())?;
-        let t0_ns = samples
-            .first()
-            .map(|s| s.header.stamp.as_nanos())
-            .or_else(|| {
-                true_state
-                    .as_ref()
-                    .or(estimate.as_ref())
-                    .and_then(|v| v.first())
-                    .map(|s| s.header.stamp.as_nanos())
-            });
-        Ok(Run {
-            commands: optional(bag, &t.command())?.unwrap_or_default(),
-            diagnostics: optional(bag, topics::DIAGNOSTICS)?.unwrap_or_default(),
-            ns,
-            t0_ns,
-            samples,
-            true_state,
-            estimate,
-        })
-    }
-
-    /// Seconds since the time origin of a stamp [ns].
-    pub fn t(&self, stamp_ns: i64) -> f64 {
-        (stamp_ns - self.t0_ns.unwrap_or(0)) as f64 * 1e-9
-    }
-
-    /// The state messages the summary uses, and their topic: true state if recorded, else
-    /// the estimate.
-    pub fn state(&self) -> Option<(&[JointState], String)> {
-        let t = RigTopics::new(&self.ns);
-        match (&self.true_state, &self.estimate) {
-            (Some(v), _) if !v.is_empty() => Some((v, t.true_state())),
-            (_, Some(v)) => Some((v, t.joint_states())),
-            (Some(v), None) => Some((v, t.true_state())),
-            (None, None) => None,
-        }
-    }
-}
-
-/// Index of joint `name` in a state message.
-pub fn joint(js: &JointState, name: &str) -> Option<usize> {
-    js.name.iter().position(|n| n == name)
-}
+use crate::compare::{swingup_summary, SwingupSummary};
+use crate::read::{sequence_gaps, Bag, RECORDING_METADATA, RUN_METADATA};
+use crate::run::{joint, Run};
+use crate::BagError;
 
 /// The last state.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct FinalState {
-    /// Time of the state [s] from the first sample.
+    /// Time of the state \[s\] from the first sample.
     pub t_s: f64,
     /// Joint names.
     pub names: Vec<String>,
-    /// Positions [m, rad].
+    /// Positions \[m, rad\].
     pub positions: Vec<f64>,
-    /// Velocities [m/s, rad/s].
+    /// Velocities \[m/s, rad/s\].
     pub velocities: Vec<f64>,
 }
 
 /// Loop latency as the simulator measured it (sample published → answering command
-/// received) [µs].
+/// received) \[µs\].
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Latency {
-    /// Median [µs].
+    /// Median \[µs\].
     pub p50: f64,
-    /// 99th percentile [µs].
+    /// 99th percentile \[µs\].
     pub p99: f64,
-    /// Largest [µs].
+    /// Largest \[µs\].
     pub max: f64,
     /// Commands measured.
     pub count: u64,
@@ -156,9 +46,9 @@ pub struct Latency {
 /// RMS error of the estimate against the true state, per joint.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct RmsError {
-    /// Position RMS error [m or rad].
+    /// Position RMS error \[m or rad\].
     pub position: f64,
-    /// Velocity RMS error [m/s or rad/s].
+    /// Velocity RMS error \[m/s or rad/s\].
     pub velocity: f64,
     /// Pairs of messages matched by header stamp.
     pub matched: usize,
@@ -177,9 +67,9 @@ pub struct Summary {
     pub rig: Option<String>,
     /// Rig namespace.
     pub namespace: String,
-    /// First to last `rcp/sample` header stamp [s] (state stamps if there are no samples).
+    /// First to last `rcp/sample` header stamp \[s\] (state stamps if there are no samples).
     pub duration_s: Option<f64>,
-    /// Settling time used [s].
+    /// Settling time used \[s\].
     pub settle_s: f64,
     /// Messages per topic.
     pub messages: BTreeMap<String, u64>,
@@ -193,11 +83,11 @@ pub struct Summary {
     pub rcp_sample_sequence_gaps: Option<u64>,
     /// Topic of the state used below.
     pub state_source: Option<String>,
-    /// Largest |cart position| over the run [m].
+    /// Largest |cart position| over the run \[m\].
     pub max_abs_y_m: Option<f64>,
-    /// Largest |cart position| from `settle_s` on [m].
+    /// Largest |cart position| from `settle_s` on \[m\].
     pub max_abs_y_m_after_settle: Option<f64>,
-    /// Per link, largest |θ| from `settle_s` on [deg], θ wrapped into (−180°, 180°].
+    /// Per link, largest |θ| from `settle_s` on \[deg\], θ wrapped into (−180°, 180°].
     pub max_abs_theta_deg_after_settle: BTreeMap<String, f64>,
     /// The last state.
     pub final_state: Option<FinalState>,
@@ -213,8 +103,8 @@ pub struct Summary {
     pub estimator_rms_error: Option<BTreeMap<String, RmsError>>,
     /// Swing-up figures, when the recording has a plan and controller status (criteria:
     /// within 2° for the balance window after T (10 s unless `--balance-window`), cart inside
-    /// ±0.5 m; see [`crate::compare::swingup_summary`]).
-    pub swingup: Option<crate::compare::SwingupSummary>,
+    /// ±0.5 m; see [`swingup_summary`]).
+    pub swingup: Option<SwingupSummary>,
 }
 
 fn max_abs(values: impl Iterator<Item = f64>) -> Option<f64> {
@@ -225,7 +115,7 @@ fn max_abs(values: impl Iterator<Item = f64>) -> Option<f64> {
 }
 
 /// Computes the summary of `bag` for rig namespace `ns` (found in the file if `None`) with
-/// settling time `settle_s` [s].
+/// settling time `settle_s` \[s\].
 /// A swing-up (plan and controller status recorded) is judged over `balance_window_s` seconds
 /// after T.
 pub fn summarise(
@@ -233,11 +123,11 @@ pub fn summarise(
     ns: Option<&str>,
     settle_s: f64,
     balance_window_s: f64,
-) -> anyhow::Result<Summary> {
-    let run = Run::load(bag, ns).context("decoding the run")?;
+) -> Result<Summary, BagError> {
+    let run = Run::load(bag, ns).map_err(|e| BagError::DecodingRun(Box::new(e)))?;
     let meta = bag.metadata(RUN_METADATA);
     let recording = bag.metadata(RECORDING_METADATA);
-    let gaps = super::sequence_gaps(bag);
+    let gaps = sequence_gaps(bag);
     let mut messages = BTreeMap::new();
     let mut sequence_gaps = BTreeMap::new();
     for topic in bag.topics() {
@@ -293,7 +183,7 @@ pub fn summarise(
         late_commands: None,
         bad_commands: None,
         estimator_rms_error: None,
-        swingup: crate::compare::swingup_summary(bag, 2.0, balance_window_s, 0.5)?,
+        swingup: swingup_summary(bag, 2.0, balance_window_s, 0.5)?,
     };
 
     if let Some((states, topic)) = run.state() {
@@ -344,10 +234,13 @@ pub fn summarise(
                 .find(|kv| kv.key == k)
                 .map(|kv| kv.value.trim().to_string())
         };
-        let num = |k: &str| -> anyhow::Result<f64> {
+        let num = |k: &str| -> Result<f64, BagError> {
             let v = get(k).unwrap_or_default();
-            v.parse::<f64>()
-                .with_context(|| format!("/diagnostics {k} = {v:?} is not a number"))
+            v.parse::<f64>().map_err(|source| BagError::BadDiagnostics {
+                key: k.to_string(),
+                value: v,
+                source,
+            })
         };
         s.loop_latency_us = Some(Latency {
             p50: num(keys[0])?,
@@ -537,47 +430,12 @@ pub fn to_text(s: &Summary) -> String {
     o
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use pendulum_msgs::{Header, Time};
-
-    #[test]
-    fn rms_error_matches_by_stamp_and_name() {
-        let js = |ns: i64, names: &[&str], p: &[f64]| JointState {
-            header: Header {
-                stamp: Time::from_nanos(ns),
-                frame_id: String::new(),
-            },
-            name: names.iter().map(|s| s.to_string()).collect(),
-            position: p.to_vec(),
-            velocity: vec![0.0; p.len()],
-            effort: vec![],
-        };
-        let truth = [
-            js(1, &["cart", "theta1"], &[0.0, 0.0]),
-            js(2, &["cart", "theta1"], &[0.0, 0.0]),
-        ];
-        // Other name order; one estimate without a true state at its stamp.
-        let est = [
-            js(1, &["theta1", "cart"], &[0.3, 0.1]),
-            js(2, &["theta1", "cart"], &[0.4, 0.1]),
-            js(3, &["theta1", "cart"], &[9.0, 9.0]),
-        ];
-        let e = rms_error(&truth, &est);
-        assert_eq!(e["cart"].matched, 2);
-        assert!((e["cart"].position - 0.1).abs() < 1e-12);
-        assert!((e["theta1"].position - (0.125f64).sqrt()).abs() < 1e-12);
-        assert_eq!(e["theta1"].velocity, 0.0);
-    }
-}
-
 /// Acceptance limits of a balance run (`pendulum bag summary --check-balance`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BalanceLimits {
-    /// Largest |y| allowed after the settling time [m].
+    /// Largest |y| allowed after the settling time \[m\].
     pub max_y_m: f64,
-    /// Largest |θi| allowed after the settling time [deg].
+    /// Largest |θi| allowed after the settling time \[deg\].
     pub max_theta_deg: f64,
 }
 
@@ -623,4 +481,39 @@ pub fn balance_failures(s: &Summary, limits: &BalanceLimits) -> Vec<String> {
         f.push(format!("rcp/sample: {g} gap(s) in RcpSample.sequence"));
     }
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pendulum_msgs::{Header, Time};
+
+    #[test]
+    fn rms_error_matches_by_stamp_and_name() {
+        let js = |ns: i64, names: &[&str], p: &[f64]| JointState {
+            header: Header {
+                stamp: Time::from_nanos(ns),
+                frame_id: String::new(),
+            },
+            name: names.iter().map(|s| s.to_string()).collect(),
+            position: p.to_vec(),
+            velocity: vec![0.0; p.len()],
+            effort: vec![],
+        };
+        let truth = [
+            js(1, &["cart", "theta1"], &[0.0, 0.0]),
+            js(2, &["cart", "theta1"], &[0.0, 0.0]),
+        ];
+        // Other name order; one estimate without a true state at its stamp.
+        let est = [
+            js(1, &["theta1", "cart"], &[0.3, 0.1]),
+            js(2, &["theta1", "cart"], &[0.4, 0.1]),
+            js(3, &["theta1", "cart"], &[9.0, 9.0]),
+        ];
+        let e = rms_error(&truth, &est);
+        assert_eq!(e["cart"].matched, 2);
+        assert!((e["cart"].position - 0.1).abs() < 1e-12);
+        assert!((e["theta1"].position - (0.125f64).sqrt()).abs() < 1e-12);
+        assert_eq!(e["theta1"].velocity, 0.0);
+    }
 }

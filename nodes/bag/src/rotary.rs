@@ -1,10 +1,22 @@
-//! Figures of merit of a recorded rotary-pendulum scenario (swing-up, catch,
-//! arm set-point step, disturbance impulse), computed from time series — pure
-//! logic; `pendulum-deadbeat-report` reads the MCAP recording and calls it.
+//! The rotary (Furuta) pendulum's recorded run ([`RunSeries`], from
+//! `/<ns>/sim/true_state` and `/<ns>/deadbeat/signals`) and its figures of merit
+//! ([`metrics`]) of a scenario (swing-up, catch, arm set-point step, disturbance impulse),
+//! for `pendulum-deadbeat-report`.
+//!
+//! Time base: seconds from the stamp of the first true state. Angles \[rad\]: the arm θ as
+//! recorded, the pendulum α from upright, wrapped into (−π, π]; voltage \[V\].
 
+use std::path::Path;
+
+use pendulum_model::wrap_pi;
+use pendulum_msgs::JointState;
+use pendulum_runtime::topics::RigTopics;
 use serde::Serialize;
 
-/// The recorded series (times in s, common origin).
+use crate::read::{read_bag, Bag};
+use crate::BagError;
+
+/// The recorded series of a rotary run (times \[s\] from the stamp of the first true state).
 #[derive(Debug, Clone, Default)]
 pub struct RunSeries {
     /// Times of the plant state samples \[s\].
@@ -21,6 +33,64 @@ pub struct RunSeries {
     pub mode: Vec<f64>,
     /// Arm set-point \[rad\].
     pub setpoint: Vec<f64>,
+}
+
+impl RunSeries {
+    /// Reads the recording at `path` and takes the series of rig namespace `ns`
+    /// ([`RunSeries::from_bag`]).
+    pub fn read(path: &Path, ns: &str) -> Result<RunSeries, BagError> {
+        RunSeries::from_bag(&read_bag(path)?, ns)
+    }
+
+    /// The series of rig namespace `ns` in `bag`: the plant state from `/<ns>/sim/true_state`
+    /// (joint states with two positions, arm and pendulum), the controller signals from
+    /// `/<ns>/deadbeat/signals` (at least six positions: `voltage`, …, `arm_setpoint` at 3,
+    /// `mode` at 5), each sorted by stamp. Errors if a topic is missing or either series is
+    /// empty.
+    pub fn from_bag(bag: &Bag, ns: &str) -> Result<RunSeries, BagError> {
+        let topics = RigTopics::new(ns);
+        let truth = bag.messages::<JointState>(&topics.true_state())?;
+        let signals = bag.messages::<JointState>(&topics.deadbeat_signals())?;
+        let t0 = truth
+            .first()
+            .map(|(_, j)| j.header.stamp.as_secs_f64())
+            .ok_or(BagError::NoTrueState)?;
+        let mut r = RunSeries::default();
+        for (_, j) in &truth {
+            if j.position.len() == 2 {
+                r.t.push(j.header.stamp.as_secs_f64() - t0);
+                r.arm.push(j.position[0]);
+                r.alpha.push(wrap_pi(j.position[1]));
+            }
+        }
+        for (_, j) in &signals {
+            if j.position.len() >= 6 {
+                r.ts.push(j.header.stamp.as_secs_f64() - t0);
+                r.voltage.push(j.position[0]);
+                r.setpoint.push(j.position[3]);
+                r.mode.push(j.position[5]);
+            }
+        }
+        // Messages are in receive order; the analysis wants time order.
+        let mut idx: Vec<usize> = (0..r.t.len()).collect();
+        idx.sort_by(|&a, &b| r.t[a].total_cmp(&r.t[b]));
+        r.t = idx.iter().map(|&i| r.t[i]).collect();
+        r.arm = idx.iter().map(|&i| r.arm[i]).collect();
+        r.alpha = idx.iter().map(|&i| r.alpha[i]).collect();
+        let mut idx: Vec<usize> = (0..r.ts.len()).collect();
+        idx.sort_by(|&a, &b| r.ts[a].total_cmp(&r.ts[b]));
+        r.ts = idx.iter().map(|&i| r.ts[i]).collect();
+        r.voltage = idx.iter().map(|&i| r.voltage[i]).collect();
+        r.setpoint = idx.iter().map(|&i| r.setpoint[i]).collect();
+        r.mode = idx.iter().map(|&i| r.mode[i]).collect();
+        if r.t.is_empty() || r.ts.is_empty() {
+            return Err(BagError::NoData {
+                file: bag.path.display().to_string(),
+                what: "empty recording",
+            });
+        }
+        Ok(r)
+    }
 }
 
 /// What happened when (from the scenario).
