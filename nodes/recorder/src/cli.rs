@@ -43,7 +43,8 @@ pub fn launch(a: &RecorderArgs) -> anyhow::Result<Launch> {
     let command_line: Vec<String> = std::env::args().collect();
     meta.entry("command_line".into())
         .or_insert_with(|| command_line.join(" "));
-    let writer = BagWriter::create(&a.out)?;
+    // The file I/O on a writer thread: a stalled disk does not stall reception.
+    let writer = BagWriter::spooled(&a.out)?;
     let node = RecorderNode::new(&a.ns, writer, meta, a.duration)?;
     // Not the file: scripts wait for "recording" (logged once subscribed), which a path may
     // contain.

@@ -28,7 +28,8 @@
 //! ([`GapTracker`]), [`read`] ([`read_bag`], [`Bag`]), [`recover`](mod@recover)
 //! ([`recover()`]), [`scan`] (the linear record reader both use, which stops cleanly at the
 //! first truncated or corrupt record); with feature `cli`, [`cli`](mod@cli) (the recorder's
-//! arguments; it opens the output file).
+//! arguments; it opens the output file) and [`spool`] ([`spool::SpoolSink`]: the file I/O on
+//! a writer thread).
 //!
 //! ## Node `pendulum-recorder`
 //!
@@ -58,7 +59,11 @@
 //! `--duration`) the node writes the `recording` metadata record, finishes and syncs the
 //! file and prints the per-topic counts (`N messages, G gaps (M missing), D duplicates, P
 //! publishers`). A write error ends the recording (exit code 1); what was flushed stays in the
-//! file. The node is not a loop node: it runs at normal priority.
+//! file. The file I/O runs on a writer thread behind a bounded queue ([`spool`]), so that a
+//! stalled disk does not stall reception; chunk compression stays on the reception thread.
+//! The node is not a loop node: by default it runs at normal priority; `--rt-priority 10`
+//! (the launch scripts' choice in real time) puts its reception between normal work and
+//! loops at SCHED_FIFO 50.
 
 use std::path::{Path, PathBuf};
 
@@ -69,6 +74,8 @@ pub mod node;
 pub mod read;
 pub mod recover;
 pub mod scan;
+#[cfg(feature = "cli")]
+pub mod spool;
 pub mod writer;
 
 pub use gaps::{GapStats, GapTracker};

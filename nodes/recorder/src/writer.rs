@@ -81,7 +81,14 @@ impl BagWriter<BufWriter<File>> {
 impl<W: Write + Seek> BagWriter<W> {
     /// Starts a recording on `out`; `path` names it in errors.
     pub fn new(out: W, path: &Path) -> Result<Self, BagError> {
+        Self::with_seeking(out, path, true)
+    }
+
+    /// As [`Self::new`]; with `seeking` false each chunk is assembled in memory and written
+    /// whole (the same bytes), so that `out` is only written forward.
+    pub(crate) fn with_seeking(out: W, path: &Path, seeking: bool) -> Result<Self, BagError> {
         let inner = mcap::WriteOptions::new()
+            .disable_seeking(!seeking)
             .profile(PROFILE)
             .library(LIBRARY)
             .compression(Some(mcap::Compression::Zstd))
