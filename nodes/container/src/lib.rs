@@ -36,6 +36,7 @@ pub const KINDS: &[&str] = &[
     "deadbeat",
     "exciter",
     "friction-monitor",
+    "live-view",
 ];
 
 #[derive(Parser)]
@@ -101,6 +102,13 @@ struct FrictionMonitorCli {
     a: pendulum_identify::cli::FrictionMonitorArgs,
 }
 
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct LiveCli {
+    #[command(flatten)]
+    a: pendulum_foxglove::cli::LiveArgs,
+}
+
 /// One node from its kind and arguments (what its own binary takes, without the real-time
 /// and ROS options, which the container sets for all).
 pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
@@ -126,6 +134,9 @@ pub fn launch(kind: &str, args: &[String]) -> anyhow::Result<Launch> {
         "exciter" => pendulum_identify::cli::launch_exciter(
             &ExciterCli::try_parse_from(args).with_context(ctx)?.a,
         ),
+        "live-view" => {
+            pendulum_foxglove::cli::launch(&LiveCli::try_parse_from(args).with_context(ctx)?.a)
+        }
         "friction-monitor" => pendulum_identify::cli::launch_friction_monitor(
             &FrictionMonitorCli::try_parse_from(args)
                 .with_context(ctx)?
@@ -212,6 +223,7 @@ mod tests {
                 s(&["--rig", &triple]),
                 "friction_monitor",
             ),
+            ("live-view", s(&["--port", "0"]), "live_view"),
         ];
         assert_eq!(
             cases.iter().map(|c| c.0).collect::<Vec<_>>(),
