@@ -156,6 +156,11 @@ def test_tf_in_a_bag_agrees_with_its_joint_states(tmp_path):
     paths, urdf_topics = layout_paths(layout)
     assert urdf_topics == {"/cart_pendulum/robot_description"}
     assert len(paths) >= 10
+    # A balance run has no plan to track: the swing-up's reference (a JointState, like
+    # joint_states) is resolved on a joint state here; nodes/container/tests/lockstep_kinds.rs
+    # checks that a swing-up records it.
+    reference = "/cart_pendulum/controller/reference"
+    last[reference] = last["/cart_pendulum/joint_states"]
     for p in paths:
         topic = max((t for t in last if p.startswith(t + ".")), key=len, default=None)
         assert topic is not None, f"{p}: no such topic in the bag ({sorted(last)})"

@@ -93,6 +93,39 @@ fn the_planner_plans_the_swingup_that_the_controller_flies_in_one_process() {
         "{:?}",
         last.position
     );
+    // The reference the controller tracked, every 10th step of the plan: it starts at the
+    // plan's first state, ends at its target, and each one is stamped as a joint state of
+    // the run, which it is within the controller's tracking bound of.
+    let plan = &plans[0];
+    let refs: Vec<JointState> = messages(&b, "/cart_pendulum/controller/reference");
+    let expected = plan.duration * 1000.0 / 10.0;
+    assert!(
+        (refs.len() as f64 - expected).abs() <= 2.0,
+        "{} references for T = {} s",
+        refs.len(),
+        plan.duration
+    );
+    assert_eq!(refs[0].name, ["cart", "theta1"]);
+    let n = plan.state_dim as usize;
+    assert!(
+        (refs[0].position[1] - plan.states[1]).abs() < 0.05,
+        "{:?}",
+        refs[0]
+    );
+    let target = &plan.states[plan.states.len() - n..];
+    let end = refs.last().unwrap();
+    assert!((end.position[1] - target[1]).abs() < 0.05, "{:?}", end);
+    let stamp = |j: &JointState| j.header.stamp.as_nanos();
+    for r in &refs {
+        let s = states
+            .iter()
+            .find(|s| stamp(s) == stamp(r))
+            .expect("a joint state");
+        assert!(
+            (s.position[1] - r.position[1]).abs() < 0.5,
+            "{s:?} vs {r:?}"
+        );
+    }
 }
 
 /// Estimator, deadbeat controller, simulator and recorder for the rotary pendulum in one

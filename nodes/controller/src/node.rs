@@ -44,6 +44,12 @@ pub const IN_PLAN: usize = 3;
 pub const OUT_COMMAND: usize = 0;
 /// Output: the status, one per command.
 pub const OUT_STATUS: usize = 1;
+/// Output (swing-up only): the plan's state x*(τ) while tracking, every
+/// [`REFERENCE_EVERY`]th step.
+pub const OUT_REFERENCE: usize = 2;
+/// The reference is published every this many steps while tracking (100 Hz at a 1 kHz
+/// loop: enough to draw θ*(t) beside θ(t), at a tenth of the loop's messages).
+pub const REFERENCE_EVERY: u32 = 10;
 
 /// What the controller does.
 #[derive(Debug, Clone)]
@@ -410,6 +416,15 @@ impl ControllerNode {
             Law::Swingup(s) => s.ctrl.as_ref().map_or(0.0, |c| c.reference().duration()),
             Law::Balance(_) => 0.0,
         };
+        if let Law::Swingup(s) = &self.law {
+            let tracking = matches!(o.mode, Mode::Feedforward | Mode::TwoDof);
+            if let (Some(c), true) = (
+                &s.ctrl,
+                tracking && self.seq.is_multiple_of(REFERENCE_EVERY),
+            ) {
+                ctx.publish(OUT_REFERENCE, reference_state(c, header, o.plan_time));
+            }
+        }
         ctx.publish(
             OUT_STATUS,
             ControllerStatus {
@@ -838,6 +853,9 @@ impl Node for ControllerNode {
         }
         p.output::<RcpCommand>(self.topics.command(), Qos::STREAM);
         p.output::<ControllerStatus>(self.topics.controller_status(), Qos::STREAM);
+        if matches!(self.law, Law::Swingup(_)) {
+            p.output::<JointState>(self.topics.controller_reference(), Qos::STREAM);
+        }
         p
     }
 
@@ -1055,4 +1073,19 @@ impl Node for ControllerNode {
 /// The FNV-1a hash plans carry for a rig file's text.
 pub fn rig_hash(rig_text: &str) -> String {
     rig::text_hash(rig_text)
+}
+
+/// The plan's state at plan time `tau` as a joint state of the rig's joints (positions y,
+/// θ1..θN [m, rad], velocities [m/s, rad/s]; ∫y left out), stamped as the step's state.
+fn reference_state(c: &TwoDof, header: &Header, tau: f64) -> JointState {
+    let x = c.reference().at(tau).x;
+    let names = c.joint_names().to_vec();
+    let k = names.len();
+    JointState {
+        header: header.clone(),
+        name: names,
+        position: x[..k].to_vec(),
+        velocity: x[k..2 * k].to_vec(),
+        effort: Vec::new(),
+    }
 }

@@ -432,6 +432,11 @@ impl TwoDof {
         &self.reference
     }
 
+    /// The joint names, cart first (`cart`, `theta1`, …), as the joint states carry them.
+    pub fn joint_names(&self) -> &[String] {
+        &self.names
+    }
+
     /// Current mode.
     pub fn mode(&self) -> Mode {
         self.mode

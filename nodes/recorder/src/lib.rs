@@ -53,6 +53,7 @@
 //! | `/<ns>/deadbeat/signals` | `sensor_msgs/msg/JointState` | one per command (rotary) | reliable, volatile, keep-last 1000 |
 //! | `/<ns>/robot_description` | `std_msgs/msg/String` | once (`pendulum-tf`) | reliable, transient-local, keep-last 1 |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | 100 Hz per tree (`pendulum-tf`) | reliable, volatile, keep-last 1000 |
+//! | `/<ns>/controller/reference` | `sensor_msgs/msg/JointState` | 100 Hz while the swing-up tracks its plan | reliable, volatile, keep-last 1000 |
 //!
 //! Each message is written as it arrives; a chunk that messages wait in is finished
 //! [`FLUSH_PERIOD_NS`] after the last flush, also when no more come. On SIGINT/SIGTERM (or

@@ -68,6 +68,7 @@ pub fn recorded_topics(ns: &str) -> Vec<(String, MsgKind, Qos)> {
         (t.deadbeat_signals(), MsgKind::JointState, Qos::STREAM),
         (t.robot_description(), MsgKind::String, Qos::LATCHED),
         (topics::TF.into(), MsgKind::Tf, Qos::STREAM),
+        (t.controller_reference(), MsgKind::JointState, Qos::STREAM),
     ]
 }
 

@@ -122,7 +122,7 @@ fn records_a_lockstep_run_in_order_and_finishes_the_file() {
     let bag = read_bag(&path).unwrap();
     assert!(bag.is_complete(), "{:?}", bag.end);
     // Every recorded topic has its channel, with its publishers' QoS.
-    assert_eq!(bag.topics().len(), 12, "{:?}", bag.topics());
+    assert_eq!(bag.topics().len(), 13, "{:?}", bag.topics());
     let ch = bag.channels_of("/rig/plan").next().unwrap();
     assert!(ch.metadata[pendulum_recorder::QOS_METADATA_KEY].contains("durability: 1\n"));
 

@@ -68,6 +68,12 @@ impl RigTopics {
         self.t("controller/status")
     }
 
+    /// `<ns>/controller/reference` (`sensor_msgs/msg/JointState`): the plan's state x*(τ)
+    /// while the 2-DOF controller tracks it.
+    pub fn controller_reference(&self) -> String {
+        self.t("controller/reference")
+    }
+
     /// `std_msgs/msg/String` operator commands to the controller: `start`,
     /// `start-feedforward`, `stop`, `reset`.
     pub fn controller_command(&self) -> String {
