@@ -63,7 +63,7 @@ pub use compare::{
     compare, compare_signal, swingup_summary, Comparison, Reference, RunComparison, SignalError,
     SwingupSummary,
 };
-pub use plot::{comparison_figure, figure, rotary_figure};
+pub use plot::{comparison_figure, figure, rotary_figure, strobe_figure};
 pub use read::{
     read_bag, sequence_gaps, Bag, BagChannel, BagMessage, GapStats, GapTracker, ReadError, ScanEnd,
     StopReason, RECORDING_METADATA, RUN_METADATA,

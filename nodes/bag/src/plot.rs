@@ -8,9 +8,13 @@
 //!   Fig. 12–17).
 //! * [`rotary_figure`] (`pendulum-deadbeat-report`): rotary runs: pendulum α \[deg\], arm θ
 //!   \[rad\] with the first run's set-point, motor voltage \[V\], controller mode.
+//! * [`strobe_figure`] (`pendulum bag strobe`): the cart pendulum itself at regular times, drawn
+//!   over each other in the plane of motion (along the rail \[m\], up \[m\]), as a
+//!   stroboscope would show a run.
 
 use std::path::Path;
 
+use pendulum_model::CartPendulum;
 use pendulum_msgs::JointState;
 use pendulum_plot::{Figure, Panel, Rgb, Series, Style};
 
@@ -186,4 +190,94 @@ pub fn rotary_figure(runs: &[(String, RunSeries)]) -> Figure {
     .with_panel(pv)
     .with_panel(pm)
     .with_x_label("time [s]")
+}
+
+/// The stroboscope picture of `bag`'s run (namespace `ns` as [`figure`]): the chain of `model`
+/// (its rig's link lengths) at every `every` seconds from the first state up to `until`
+/// (the whole run if `None`), from the true state if recorded, else the estimate. One panel
+/// in the plane of motion: the links as lines from the cart's pivot (a short bar marks the
+/// cart), earlier poses in lighter grey, the last one in colour; 1400 × 700 px, x along the
+/// rail \[m\], up \[m\].
+pub fn strobe_figure(
+    bag: &Bag,
+    ns: Option<&str>,
+    model: &CartPendulum,
+    every: f64,
+    until: Option<f64>,
+) -> Result<Figure, BagError> {
+    let run = Run::load(bag, ns)?;
+    let states = run
+        .true_state
+        .as_deref()
+        .filter(|v| !v.is_empty())
+        .or(run.estimate.as_deref().filter(|v| !v.is_empty()))
+        .ok_or_else(|| BagError::NoData {
+            file: bag.path.display().to_string(),
+            what: "no joint states recorded",
+        })?;
+    let n = model.n_links();
+    let mut frames: Vec<(f64, Vec<[f64; 2]>)> = Vec::new();
+    let mut next = 0.0;
+    for js in states {
+        let t = run.t(js.header.stamp.as_nanos());
+        if until.is_some_and(|u| t > u) {
+            break;
+        }
+        if t + 1e-9 < next {
+            continue;
+        }
+        let q: Option<Vec<f64>> = std::iter::once("cart".to_string())
+            .chain((1..=n).map(|i| format!("theta{i}")))
+            .map(|name| joint(js, &name).and_then(|i| js.position.get(i).copied()))
+            .collect();
+        if let Some(points) = q.and_then(|q| model.joint_points(q[0], &q[1..]).ok()) {
+            frames.push((t, points));
+            next = t + every;
+        }
+    }
+    let Some((t_last, _)) = frames.last().cloned() else {
+        return Err(BagError::NoData {
+            file: bag.path.display().to_string(),
+            what: "no joint state with the rig's joints",
+        });
+    };
+    // All but the last pose in one grey series (NaN breaks the line between poses), the
+    // carts as short bars, the last pose in colour.
+    let (mut gx, mut gz, mut cx, mut cz) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (_, pts) in &frames[..frames.len() - 1] {
+        for p in pts {
+            gx.push(p[0]);
+            gz.push(p[1]);
+        }
+        gx.push(f64::NAN);
+        gz.push(f64::NAN);
+    }
+    for (_, pts) in &frames {
+        let y = pts[0][0];
+        cx.extend([y - 0.05, y + 0.05, f64::NAN]);
+        cz.extend([0.0, 0.0, f64::NAN]);
+    }
+    let last = &frames[frames.len() - 1].1;
+    let title = format!(
+        "{} poses every {every} s, 0 to {t_last:.2} s - {}",
+        frames.len(),
+        bag.path.display()
+    );
+    let panel = Panel::new("the pendulum in its plane of motion", "up [m]")
+        .with_series(Series::new(
+            "earlier poses",
+            gx,
+            gz,
+            Style::solid(Rgb::new(170, 170, 170)),
+        ))
+        .with_series(Series::new("cart", cx, cz, Style::palette(3)))
+        .with_series(Series::new(
+            format!("at {t_last:.2} s"),
+            last.iter().map(|p| p[0]).collect(),
+            last.iter().map(|p| p[1]).collect(),
+            Style::palette(0),
+        ));
+    Ok(Figure::new(title, 1400, 700)
+        .with_panel(panel)
+        .with_x_label("along the rail [m]"))
 }

@@ -51,6 +51,28 @@ pub enum BagCommand {
         #[arg(long, value_name = "NS")]
         ns: Option<String>,
     },
+    /// The cart pendulum itself at regular times, drawn over each other in its plane of
+    /// motion (a stroboscope picture of the run), from the true state if recorded.
+    Strobe {
+        /// The recording.
+        #[arg(value_name = "FILE.mcap")]
+        file: String,
+        /// The figure to write: PNG, or SVG if the name ends in .svg.
+        #[arg(value_name = "OUT.png|OUT.svg")]
+        out: String,
+        /// The rig file of the run (its link lengths draw the chain).
+        #[arg(long, value_name = "FILE")]
+        rig: String,
+        /// Seconds between the poses drawn, > 0.
+        #[arg(long, value_name = "S", default_value_t = 0.25, value_parser = parse::positive)]
+        every: f64,
+        /// Draw up to this time [s from the first state] (default: the whole run).
+        #[arg(long, value_name = "S", value_parser = parse::non_negative)]
+        until: Option<f64>,
+        /// Rig namespace (default: the one found in the file).
+        #[arg(long, value_name = "NS")]
+        ns: Option<String>,
+    },
 }
 
 /// Run summary of a recording, optionally with a pass/fail check (exit 1 on fail).
@@ -101,6 +123,17 @@ pub fn run(a: &BagArgs) -> (&'static str, Result<(), CliError>) {
         BagCommand::Info { file } => ("info", info(file)),
         BagCommand::Summary(s) => ("summary", summary_cmd(s)),
         BagCommand::Plot { file, out, ns } => ("plot", plot_cmd(file, out, ns.as_deref())),
+        BagCommand::Strobe {
+            file,
+            out,
+            rig,
+            every,
+            until,
+            ns,
+        } => (
+            "strobe",
+            strobe_cmd(file, out, rig, *every, *until, ns.as_deref()),
+        ),
     }
 }
 
@@ -237,6 +270,27 @@ fn summary_cmd(a: &SummaryArgs) -> Result<(), CliError> {
 fn plot_cmd(file: &str, out_path: &str, ns: Option<&str>) -> Result<(), CliError> {
     let bag = load(file)?;
     let fig = pendulum_bag::figure(&bag, ns)?;
+    save(fig, out_path)
+}
+
+fn strobe_cmd(
+    file: &str,
+    out_path: &str,
+    rig: &str,
+    every: f64,
+    until: Option<f64>,
+    ns: Option<&str>,
+) -> Result<(), CliError> {
+    let r = pendulum_model::Rig::load(rig).with_context(|| format!("reading {rig}"))?;
+    let model =
+        pendulum_model::CartPendulum::new(&r).with_context(|| format!("the model of {rig}"))?;
+    let bag = load(file)?;
+    let fig = pendulum_bag::strobe_figure(&bag, ns, &model, every, until)?;
+    save(fig, out_path)
+}
+
+/// Writes `fig` as PNG, or SVG if `out_path` ends in `.svg`.
+fn save(fig: pendulum_plot::Figure, out_path: &str) -> Result<(), CliError> {
     let out = Path::new(out_path);
     if out
         .extension()

@@ -270,6 +270,44 @@ fn info_plot_recover_and_usage() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
 
+    // The stroboscope picture: a pose every 0.25 s of the 10 s run (41, both ends), up to
+    // --until; a bad interval is a usage error, a missing rig file an error naming it.
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/rigs/triple-table2.yaml");
+    let svg = dir.join("strobe.svg");
+    let strobe = |extra: &[&str]| {
+        let mut a = vec!["bag", "strobe", b, svg.to_str().unwrap()];
+        a.extend_from_slice(extra);
+        pendulum(&a)
+    };
+    let (code, _, err) = strobe(&["--rig", rig.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.contains("41 poses every 0.25 s, 0 to 10.00 s"),
+        "{}",
+        &text[..400]
+    );
+    let (code, _, err) = strobe(&[
+        "--rig",
+        rig.to_str().unwrap(),
+        "--every",
+        "1",
+        "--until",
+        "4.5",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.contains("5 poses every 1 s, 0 to 4.00 s"),
+        "{}",
+        &text[..400]
+    );
+    let (code, _, err) = strobe(&["--rig", rig.to_str().unwrap(), "--every", "0"]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = strobe(&["--rig", "/nonexistent.yaml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("/nonexistent.yaml"), "{err}");
+
     // A cut-off copy: info warns, recover finishes it.
     let all = std::fs::read(&bag).unwrap();
     let cut = dir.join("cut.mcap");
