@@ -12,10 +12,12 @@ start_view() {
   local ns="$1" logs="$2"
   shift 2
   "$BIN/pendulum-foxglove" --ns "$ns" --port "${VIEW_PORT:-8765}" "$@" >"$logs/view.log" 2>&1 &
-  pids+=($!)
+  local pid=$!
+  pids+=($pid)
   VIEW_SUBS=1
   for _ in $(seq 100); do
     grep -q "live view on" "$logs/view.log" 2>/dev/null && break
+    kill -0 "$pid" 2>/dev/null || break  # it ended (e.g. the port is taken)
     sleep 0.1
   done
   grep -o "live view on ws://[^,]*" "$logs/view.log" || {

@@ -135,9 +135,13 @@ def test_controller_killed_trips_the_watchdog_within_its_ticks_latched_until_cle
               f"status {seen[trip - 1].status}")
 
         # Commands come back (a new controller, armed: a restarted controller stays idle
-        # until told, so it is told by --autostart), the unit stays latched.
+        # until told, so it is told by --autostart), the unit stays latched. It asks for
+        # SCHED_FIFO 50 as the first one did: at normal priority beside the unit, bridge and
+        # estimator at 50-60 it was seen answering 92 ms late (p50), so that the operator's
+        # clear below waited for a command in time longer than the test looks.
         ctl2 = harness.Proc("controller2", ["pendulum-controller", "--rig", RIG,
-                                            "--autostart", "balance"], domain, tmp_path)
+                                            "--autostart", "balance", "--rt-priority", "50"],
+                            domain, tmp_path)
         try:
             time.sleep(3.0)
             later = harness.take(samples, 100000)

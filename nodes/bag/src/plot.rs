@@ -193,8 +193,8 @@ pub fn rotary_figure(runs: &[(String, RunSeries)]) -> Figure {
 }
 
 /// The stroboscope picture of `bag`'s run (namespace `ns` as [`figure`]): the chain of `model`
-/// (its rig's link lengths) at every `every` seconds from the first state up to `until`
-/// (the whole run if `None`), from the true state if recorded, else the estimate. One panel
+/// (its rig's link lengths) at every `every` seconds from the run's time origin (its first
+/// `rcp/sample`, as [`figure`]) up to `until` (the whole run if `None`), from the true state if recorded, else the estimate. One panel
 /// in the plane of motion: the links as lines from the cart's pivot (a short bar marks the
 /// cart), earlier poses in lighter grey, the last one in colour; 1400 × 700 px, x along the
 /// rail \[m\], up \[m\].

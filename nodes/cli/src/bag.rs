@@ -66,7 +66,7 @@ pub enum BagCommand {
         /// Seconds between the poses drawn, > 0.
         #[arg(long, value_name = "S", default_value_t = 0.25, value_parser = parse::positive)]
         every: f64,
-        /// Draw up to this time [s from the first state] (default: the whole run).
+        /// Draw up to this time [s from the run's first sample] (default: the whole run).
         #[arg(long, value_name = "S", value_parser = parse::non_negative)]
         until: Option<f64>,
         /// Rig namespace (default: the one found in the file).

@@ -8,6 +8,7 @@
 //! | `pendulum bag info FILE` | topics, types, counts, time span, sequence gaps, metadata |
 //! | `pendulum bag summary FILE [--settle S] [--ns NS] [--json OUT]` | run summary (see [`pendulum_bag::summary`]) |
 //! | `pendulum bag plot FILE OUT.png [--ns NS]` | cart position, link angles and control of a run |
+//! | `pendulum bag strobe FILE OUT.png --rig R [--every S] [--until S]` | the pendulum's poses at regular times over each other |
 //! | `pendulum linearize --rig FILE [--equilibrium E] [--lqr]` | A, B at an equilibrium (and the LQR gain) as JSON |
 //! | `pendulum plan`, `transitions` | trajectory planning (see [`plan`], [`transitions`]) |
 //! | `pendulum sweep` | many lockstep swing-ups with randomised errors (see [`sweep`]) |

@@ -24,7 +24,7 @@
 //! | `/<ns>/rcp/sample` | `pendulum_msgs/msg/RcpSample` | sub (sequence numbers only) | 1–2 kHz | same |
 //! | `/<ns>/rcp/command` | `pendulum_msgs/msg/RcpCommand` | pub | one per joint state | same |
 //! | `/<ns>/controller/status` | `pendulum_msgs/msg/ControllerStatus` | pub | one per command | reliable, volatile, keep-last 1000 |
-//! | `/<ns>/controller/reference` | `sensor_msgs/msg/JointState` | pub (swing-up) | every 10th step while tracking the plan: x*(τ), the state's stamp | same |
+//! | `/<ns>/controller/reference` | `sensor_msgs/msg/JointState` | pub (swing-up) | 100 Hz of plan time while tracking the plan: x*(τ), the state's stamp | same |
 //! | `/<ns>/plan` | `pendulum_msgs/msg/Plan` | sub (swing-up) | per plan | reliable, transient-local, keep-last 1 |
 //! | `/<ns>/controller/command` | `std_msgs/msg/String` | sub | operator: start, stop, reset | reliable, volatile, keep-last 10 |
 //! | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | pub | 1 Hz | reliable, volatile, keep-last 10 |

@@ -44,12 +44,13 @@ pub const IN_PLAN: usize = 3;
 pub const OUT_COMMAND: usize = 0;
 /// Output: the status, one per command.
 pub const OUT_STATUS: usize = 1;
-/// Output (swing-up only): the plan's state x*(τ) while tracking, every
-/// [`REFERENCE_EVERY`]th step.
+/// Output (swing-up only): the plan's state x*(τ) while tracking, once per
+/// [`REFERENCE_PERIOD_S`] of plan time.
 pub const OUT_REFERENCE: usize = 2;
-/// The reference is published every this many steps while tracking (100 Hz at a 1 kHz
-/// loop: enough to draw θ*(t) beside θ(t), at a tenth of the loop's messages).
-pub const REFERENCE_EVERY: u32 = 10;
+/// The reference is published at the first step of every such slot of plan time [s] while
+/// tracking: 100 Hz at any loop rate, enough to draw θ*(t) beside θ(t) at a tenth of a
+/// 1 kHz loop's messages.
+pub const REFERENCE_PERIOD_S: f64 = 0.01;
 
 /// What the controller does.
 #[derive(Debug, Clone)]
@@ -189,6 +190,9 @@ pub struct ControllerNode {
     settled_since: Option<f64>,
     finished: bool,
     reported_fault: bool,
+    /// The slot of plan time (τ / [`REFERENCE_PERIOD_S`]) of the last reference published
+    /// while tracking; None when not tracking.
+    reference_slot: Option<i64>,
 }
 
 /// The ROS parameter names of the LQ state weights, in state order
@@ -306,6 +310,7 @@ impl ControllerNode {
             settled_since: None,
             finished: false,
             reported_fault: false,
+            reference_slot: None,
         })
     }
 
@@ -411,20 +416,19 @@ impl ControllerNode {
         ctx.publish(OUT_COMMAND, c);
     }
 
-    fn status(&self, header: &Header, o: &TwoDofOutput, ctx: &mut Context<'_>) {
+    fn status(&mut self, header: &Header, o: &TwoDofOutput, ctx: &mut Context<'_>) {
         let duration = match &self.law {
             Law::Swingup(s) => s.ctrl.as_ref().map_or(0.0, |c| c.reference().duration()),
             Law::Balance(_) => 0.0,
         };
-        if let Law::Swingup(s) = &self.law {
-            let tracking = matches!(o.mode, Mode::Feedforward | Mode::TwoDof);
-            if let (Some(c), true) = (
-                &s.ctrl,
-                tracking && self.seq.is_multiple_of(REFERENCE_EVERY),
-            ) {
+        let tracking = matches!(o.mode, Mode::Feedforward | Mode::TwoDof);
+        let slot = tracking.then(|| (o.plan_time / REFERENCE_PERIOD_S).floor() as i64);
+        if let (Law::Swingup(s), Some(k)) = (&self.law, slot) {
+            if let (Some(c), true) = (&s.ctrl, self.reference_slot != Some(k)) {
                 ctx.publish(OUT_REFERENCE, reference_state(c, header, o.plan_time));
             }
         }
+        self.reference_slot = slot;
         ctx.publish(
             OUT_STATUS,
             ControllerStatus {

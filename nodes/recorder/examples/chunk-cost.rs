@@ -1,23 +1,25 @@
 //! What finishing a chunk costs the recorder's reception thread: 20 s of the rig's loop
 //! topics at 1 kHz (sample, command, joint states, true state, controller status, clock;
-//! values that change like a run's) written through [`BagWriter`] into memory, with the
-//! time of every write that finished a chunk (zstd compression of the chunk plus copying it
-//! out) and of the other writes. Prints the figures; asserts nothing.
+//! values that change like a run's) written as the recorder binary writes them
+//! ([`BagWriter::spooled`]: mcap's in-memory chunks, the file I/O on the writer thread) to a
+//! file in the temporary directory, with the time of every write that finished a chunk (zstd
+//! compression of the chunk, handing its bytes to the queue) and of the other writes. Prints
+//! the figures; asserts nothing.
 //!
-//! `cargo run --release -p pendulum_recorder --example chunk-cost`
+//! `cargo run --release -p pendulum_recorder --features cli --example chunk-cost`
 
-use std::io::Cursor;
-use std::path::Path;
 use std::time::Instant;
 
 use pendulum_msgs::{Clock, ControllerStatus, Header, JointState, RcpCommand, RcpSample, Time};
+use pendulum_recorder::spool::SpoolSink;
 use pendulum_recorder::BagWriter;
 
-type Mem = BagWriter<Cursor<Vec<u8>>>;
+type Mem = BagWriter<SpoolSink>;
 
 fn main() {
     let qos = pendulum_runtime::Qos::STREAM.offered_qos_yaml();
-    let mut w = BagWriter::new(Cursor::new(Vec::new()), Path::new("mem.mcap")).unwrap();
+    let path = std::env::temp_dir().join(format!("chunk-cost-{}.mcap", std::process::id()));
+    let mut w = BagWriter::spooled(&path).unwrap();
     let sample = w.add_topic::<RcpSample>("/r/rcp/sample", &qos).unwrap();
     let command = w.add_topic::<RcpCommand>("/r/rcp/command", &qos).unwrap();
     let est = w.add_topic::<JointState>("/r/joint_states", &qos).unwrap();
@@ -100,7 +102,9 @@ fn main() {
             w.write_message(ch, seq, log, log, &st).unwrap()
         });
     }
-    let bytes = w.finish().unwrap().into_inner();
+    drop(w.finish().unwrap()); // the writer thread has written everything
+    let size = std::fs::metadata(&path).map_or(0, |m| m.len());
+    let _ = std::fs::remove_file(&path);
     let stats = |v: &mut Vec<u64>| {
         v.sort_unstable();
         let p = |q: f64| v[((v.len() - 1) as f64 * q) as usize] as f64 / 1e3;
@@ -110,7 +114,7 @@ fn main() {
     println!(
         "{} messages, {:.1} MB file; writes that finished a chunk: {n}, p50 {p50:.0} us, p99 {p99:.0} us, max {max:.0} us",
         6 * 20_000,
-        bytes.len() as f64 / 1e6
+        size as f64 / 1e6
     );
     let (n, p50, p99, max) = stats(&mut other_ns);
     println!("other writes: {n}, p50 {p50:.1} us, p99 {p99:.1} us, max {max:.0} us");

@@ -21,8 +21,9 @@
 //!   to the recorder) at the start, `recording` (per-topic message, gap, duplicate and
 //!   publisher counts, duration, stop reason) at the end.
 //! - zstd-compressed chunks, each closed at most [`FLUSH_PERIOD_NS`] of log time after it
-//!   opened, so that a killed recorder loses at most that much; [`recover`] turns such a
-//!   cut-off file into a finished, indexed one.
+//!   opened, so that a killed recorder loses at most that much (plus, in the binary, the
+//!   chunks its writer thread has queued and not yet written: none unless the disk stalls);
+//!   [`recover`] turns such a cut-off file into a finished, indexed one.
 //!
 //! Modules: [`writer`] ([`BagWriter`], [`Sink`]), [`node`] ([`RecorderNode`]), [`gaps`]
 //! ([`GapTracker`]), [`read`] ([`read_bag`], [`Bag`]), [`recover`](mod@recover)

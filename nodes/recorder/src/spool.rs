@@ -58,6 +58,8 @@ pub struct SpoolSink {
     error: Arc<Mutex<Option<io::Error>>>,
     thread: Option<JoinHandle<()>>,
     stalls: u64,
+    /// The queue's depth [buffers].
+    depth: usize,
 }
 
 impl SpoolSink {
@@ -78,6 +80,7 @@ impl SpoolSink {
             error,
             thread: Some(thread),
             stalls: 0,
+            depth: depth.max(1),
         })
     }
 
@@ -118,8 +121,9 @@ impl SpoolSink {
                 self.stalls += 1;
                 if self.stalls == 1 || self.stalls.is_multiple_of(100) {
                     log::warn!(
-                        "the recording's writer is {SPOOL_DEPTH} chunks behind: reception waits \
-                         for the disk ({} times so far)",
+                        "the recording's writer is {} chunks behind: reception waits for the \
+                         disk ({} times so far)",
+                        self.depth,
                         self.stalls
                     );
                 }

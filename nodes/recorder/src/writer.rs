@@ -16,11 +16,15 @@ pub type ChannelId = u16;
 
 /// Longest stretch of log time a chunk stays open [ns]: a chunk is finished (written out
 /// whole, with its index) at the first message at least this long after the last flush, so a
-/// killed recorder loses at most about this much.
+/// killed recorder loses at most about this much of what reached its sink (a spooled sink,
+/// `spool`, also holds the finished chunks its writer thread has not written yet:
+/// normally none, at most its queue when the disk stalls).
 pub const FLUSH_PERIOD_NS: u64 = 100_000_000;
 
-/// Where a recording goes: a seekable byte sink (MCAP seeks back only in `finish`) that can be
-/// made durable. The recorder binary opens a file and hands it over; tests use memory.
+/// Where a recording goes: a byte sink that can be made durable. A [`BagWriter::new`] seeks
+/// it back to patch each chunk's header; the spooled writer (`BagWriter::spooled`, feature
+/// `cli`) only asks for its position. The recorder binary opens a file and hands it over;
+/// tests use memory.
 pub trait Sink: Write + Seek {
     /// Makes everything written so far durable (flush, then fsync for a file).
     fn sync(&mut self) -> std::io::Result<()>;
